@@ -1,0 +1,43 @@
+"""jaxsnake: differentiable nonholonomic mechanics of the snakeboard, in JAX.
+
+Importing jaxsnake switches JAX to float64 (`jax_enable_x64`), which diffrax needs at
+tolerances below about 1e-7. To stay in float32, set the environment variable
+`JAXSNAKE_FLOAT32=1` before the import (and loosen `rtol`/`atol` to about 1e-6).
+"""
+
+import os as _os
+
+import jax as _jax
+
+if _os.environ.get("JAXSNAKE_FLOAT32", "0") != "1":
+    _jax.config.update("jax_enable_x64", True)
+
+from . import mechanics as mechanics
+from . import systems as systems
+from ._simulate import project_velocities as project_velocities
+from ._simulate import simulate as simulate
+from ._trajectory import STATUS_NAMES as STATUS_NAMES
+from ._trajectory import Trajectory as Trajectory
+from .inputs import AbstractInput as AbstractInput
+from .inputs import AbstractSignal as AbstractSignal
+from .inputs import AbstractTorque as AbstractTorque
+from .inputs import ConstantSignal as ConstantSignal
+from .inputs import FeedbackTorque as FeedbackTorque
+from .inputs import FourierGait as FourierGait
+from .inputs import PrescribedShape as PrescribedShape
+from .inputs import SinusoidalGait as SinusoidalGait
+from .inputs import Torque as Torque
+from .systems import AbstractSystem as AbstractSystem
+from .systems import Heisenberg as Heisenberg
+from .systems import PhysicalityWarning as PhysicalityWarning
+from .systems import RollingDisk as RollingDisk
+from .systems import Snakeboard as Snakeboard
+from .systems import SnakeboardParams as SnakeboardParams
+from .systems import extended_lagrangian as extended_lagrangian
+from .systems import initial_state_from_momenta as initial_state_from_momenta
+
+__version__ = "0.1.0"
+
+# --- controls, gaits, controllability (issue 3) ---
+
+# --- batch simulation, sharding, optimisation (issue 4) ---

@@ -1,0 +1,131 @@
+"""Right-hand sides of the equations of motion of a system in a model and formulation.
+
+Models: "extended" (the thesis's L₁ with the multipliers as coordinates) and
+"nonholonomic" (Lagrange–d'Alembert). Formulations: "lagrangian" (state (q, q̇)) and
+"hamiltonian" (state (q, p), extended model only).
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from . import mechanics
+from .inputs import AbstractTorque, PrescribedShape, signal_derivatives
+from .systems import AbstractSystem, coordinate_index, input_matrix, num_constraints, num_coordinates
+
+MODELS = ("extended", "nonholonomic")
+FORMULATIONS = ("lagrangian", "hamiltonian")
+
+
+def model_lagrangian(system: AbstractSystem, model: str):
+    """The Lagrangian the model integrates: L₁ (2.8) for "extended", L for "nonholonomic"."""
+    if model == "extended":
+        return mechanics.extended_lagrangian(
+            system.lagrangian, system.constraint_forms, num_coordinates(system)
+        )
+    return system.lagrangian
+
+
+def model_dimension(system: AbstractSystem, model: str) -> int:
+    n = num_coordinates(system)
+    return n + num_constraints(system) if model == "extended" else n
+
+
+def system_matrix(system: AbstractSystem, q):
+    """K(q) = [[M, Wᵀ], [W, 0]]: the extended mass matrix (2.27) and, up to signs, the
+    matrix of the Lagrange–d'Alembert solve. It is singular where either model is."""
+    n = num_coordinates(system)
+    M = mechanics.mass_matrix(system.lagrangian, q[:n], jnp.zeros(n, q.dtype))
+    W = system.constraint_forms(q[:n])
+    k = W.shape[0]
+    return jnp.block([[M, W.T], [W, jnp.zeros((k, k), q.dtype)]])
+
+
+class Dynamics(eqx.Module):
+    """The ODE vector field y' = f(t, y, args) with args = (system, inputs, α).
+
+    Only static metadata lives here, so equal configurations share one compilation.
+    """
+
+    model: str = eqx.field(static=True)
+    formulation: str = eqx.field(static=True)
+
+    def split(self, system, y):
+        N = model_dimension(system, self.model)
+        return y[:N], y[N:]
+
+    def solve(self, t, Q, Qdot, system, inputs, stabilization):
+        """q̈ and the multipliers: (λ of the constraints, torques of a prescribed shape)."""
+        n = num_coordinates(system)
+        N = Q.shape[0]
+        L = model_lagrangian(system, self.model)
+        M, f = mechanics.euler_lagrange_terms(L, Q, Qdot)
+        B = jnp.asarray(input_matrix(system, N), Q.dtype)
+        if isinstance(inputs, AbstractTorque):
+            f = f + B @ inputs(t, Q[:n], Qdot[:n])
+        rows, rhs = [], []
+        if self.model == "nonholonomic":
+            W = system.constraint_forms(Q)
+            rows.append(W)
+            rhs.append(
+                -mechanics.constraint_drift(system.constraint_forms, Q, Qdot) - stabilization * (W @ Qdot)
+            )
+        if isinstance(inputs, PrescribedShape):
+            # The prescribed motion B^T q̈ = s̈ is one more linear constraint whose
+            # multipliers are exactly the input torques (F = B u).
+            _, _, sddot = signal_derivatives(inputs.signal, t)
+            rows.append(B.T)
+            rhs.append(sddot)
+        if not rows:
+            return jnp.linalg.solve(M, f), jnp.zeros(0, Q.dtype)
+        return mechanics.saddle_point_solve(M, f, jnp.concatenate(rows), jnp.concatenate(rhs), check=False)
+
+    def __call__(self, t, y, args):
+        system, inputs, stabilization = args
+        if self.formulation == "hamiltonian":
+            Q, P = self.split(system, y)
+            L = model_lagrangian(system, self.model)
+            H = mechanics.hamiltonian(L)
+            force = None
+            if isinstance(inputs, AbstractTorque):
+                n = num_coordinates(system)
+                Qdot = mechanics.velocities(L, Q, P, check=False)
+                B = jnp.asarray(input_matrix(system, Q.shape[0]), Q.dtype)
+                force = B @ inputs(t, Q[:n], Qdot[:n])
+            Qdot, Pdot = mechanics.hamiltons_equations(H, Q, P, force)
+            return jnp.concatenate([Qdot, Pdot])
+        Q, Qdot = self.split(system, y)
+        Qddot, _ = self.solve(t, Q, Qdot, system, inputs, stabilization)
+        return jnp.concatenate([Qdot, Qddot])
+
+
+def signed_hadamard_ratio(A):
+    """det A / Πᵢ‖Aᵢ‖ ∈ [−1, 1]: zero iff A is singular, invariant under row scaling (so
+    independent of units), and it changes sign where det A has a simple zero."""
+    sign, logdet = jnp.linalg.slogdet(A)
+    return sign * jnp.exp(logdet - jnp.sum(jnp.log(jnp.linalg.norm(A, axis=-1))))
+
+
+def singularity_indicators(system: AbstractSystem, q):
+    """(rank indicator, matrix indicator) at q: real numbers that vanish where the
+    constraint one-forms lose rank and where the system matrix K(q) is singular.
+
+    The matrix indicator is the signed ratio det K / Π‖Kᵢ‖, which changes sign at
+    simple zeros of det K (φ = ±60° for the thesis snakeboard (2.25)). A system that
+    defines `constraint_rank_indicator(q)` (the snakeboard: cos φ) provides a rank
+    indicator that changes sign through the rank loss; otherwise the non-negative
+    Gram ratio det(WWᵀ)/Π‖ωᵃ‖² is used.
+    """
+    n = num_coordinates(system)
+    W = system.constraint_forms(q[:n])
+    if hasattr(system, "constraint_rank_indicator"):
+        rank = system.constraint_rank_indicator(q[:n])
+    elif W.shape[0] == 0:
+        rank = jnp.ones((), q.dtype)
+    else:
+        rank = signed_hadamard_ratio(W @ W.T)
+    return rank, signed_hadamard_ratio(system_matrix(system, q))
+
+
+def shape_indices(system) -> np.ndarray:
+    return coordinate_index(system, system.inputs)

@@ -1,0 +1,116 @@
+"""Time signals for the inputs: sinusoidal and truncated Fourier gaits."""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+class AbstractSignal(eqx.Module):
+    """A smooth function of time s(t) with values of shape `(m,)`, one per input
+    coordinate. Its parameters are PyTree leaves, so it can be differentiated and
+    vmapped. Used as a prescribed shape motion or as a torque."""
+
+    @abc.abstractmethod
+    def __call__(self, t: Float[Array, ""]) -> Float[Array, " m"]:
+        """s(t)."""
+
+
+def signal_derivatives(signal: AbstractSignal, t) -> tuple[Array, Array, Array]:
+    """(s, ṡ, s̈) at time t, by nested forward-mode derivatives."""
+
+    def first(t_):
+        return jax.jvp(signal, (t_,), (jnp.ones_like(t_),))
+
+    (s, sdot), (_, sddot) = jax.jvp(first, (t,), (jnp.ones_like(t),))
+    return s, sdot, sddot
+
+
+def _as_vector(x):
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+class SinusoidalGait(AbstractSignal):
+    """sᵢ(t) = aᵢ sin(ωᵢ t + δᵢ) for each input (for the snakeboard: ψ then φ).
+
+    Fields `amplitude` (rad, or N·m as a torque), `omega` (rad/s), `phase` (rad), each
+    of shape `(m,)`. Presets `drive` (ω_ψ = ω_φ: the board accelerates along its
+    heading), `rotate` (ω_ψ = 2ω_φ: it turns nearly in place) and `park`
+    (ω_ψ : ω_φ = 3 : 2: net sideways motion).
+    """
+
+    amplitude: Float[Array, " m"] = eqx.field(converter=_as_vector)
+    omega: Float[Array, " m"] = eqx.field(converter=_as_vector)
+    phase: Float[Array, " m"] = eqx.field(converter=_as_vector)
+
+    def __check_init__(self):
+        if not (self.amplitude.shape == self.omega.shape == self.phase.shape):
+            raise ValueError(
+                "SinusoidalGait amplitude, omega and phase must have the same shape, got "
+                f"{self.amplitude.shape}, {self.omega.shape}, {self.phase.shape}"
+            )
+
+    def __call__(self, t):
+        return self.amplitude * jnp.sin(self.omega * t + self.phase)
+
+    @classmethod
+    def from_inputs(cls, psi, phi) -> "SinusoidalGait":
+        """From `(A, OMEGA[, PHASE])` triples for ψ and φ."""
+        rows = []
+        for name, spec in (("psi", psi), ("phi", phi)):
+            spec = tuple(spec)
+            if len(spec) not in (2, 3):
+                raise ValueError(f"{name} gait needs A,OMEGA[,PHASE], got {spec}")
+            rows.append(spec + (0.0,) * (3 - len(spec)))
+        return cls(*[[rows[0][i], rows[1][i]] for i in range(3)])
+
+    @classmethod
+    def drive(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=jnp.pi / 2) -> "SinusoidalGait":
+        return cls([a_psi, a_phi], [omega, omega], [0.0, phase])
+
+    @classmethod
+    def rotate(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> "SinusoidalGait":
+        return cls([a_psi, a_phi], [2 * omega, omega], [0.0, phase])
+
+    @classmethod
+    def park(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> "SinusoidalGait":
+        return cls([a_psi, a_phi], [1.5 * omega, omega], [0.0, phase])
+
+
+class FourierGait(AbstractSignal):
+    """A truncated Fourier series without constant term, one row per input:
+
+        sᵢ(t) = Σ_{k=1..K} [C_ik cos(kωt) + S_ik sin(kωt)].
+
+    Fields `omega` (rad/s, scalar), `cos` and `sin` of shape `(m, K)`.
+    """
+
+    omega: Float[Array, ""] = eqx.field(converter=_as_vector)
+    cos: Float[Array, "m K"] = eqx.field(converter=_as_vector)
+    sin: Float[Array, "m K"] = eqx.field(converter=_as_vector)
+
+    def __check_init__(self):
+        if self.cos.ndim != 2 or self.cos.shape != self.sin.shape:
+            raise ValueError(
+                f"FourierGait cos and sin must both have shape (m, K), got {self.cos.shape} "
+                f"and {self.sin.shape}"
+            )
+
+    def __call__(self, t):
+        k = jnp.arange(1, self.cos.shape[-1] + 1)
+        return self.cos @ jnp.cos(k * self.omega * t) + self.sin @ jnp.sin(k * self.omega * t)
+
+    @classmethod
+    def zeros(cls, num_inputs: int = 2, harmonics: int = 3, omega: float = 0.5) -> "FourierGait":
+        return cls(omega, jnp.zeros((num_inputs, harmonics)), jnp.zeros((num_inputs, harmonics)))
+
+
+class ConstantSignal(AbstractSignal):
+    """s(t) = `value` (shape `(m,)`): a constant torque, or a shape held fixed."""
+
+    value: Float[Array, " m"] = eqx.field(converter=_as_vector)
+
+    def __call__(self, t):
+        return self.value + 0.0 * t

@@ -1,0 +1,40 @@
+"""Regularity checks shared by the mechanics functions."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Reciprocal condition number below which a matrix is treated as singular.
+RCOND_SINGULAR = 1e-12
+
+
+def is_concrete(*xs) -> bool:
+    """True when none of `xs` is a tracer, so Python-side checks can run."""
+    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(xs))
+
+
+def reciprocal_condition(matrix):
+    """σ_min / σ_max of a square matrix (0 for a singular one)."""
+    s = jnp.linalg.svd(matrix, compute_uv=False)
+    return s[..., -1] / s[..., 0]
+
+
+def check_regular(matrix, name: str, check: bool = True):
+    """Raise if `matrix` is singular; return it unchanged otherwise.
+
+    Eagerly this raises `ValueError`; under `jit` it raises at run time through
+    `equinox.error_if`. Never falls back to a pseudo-inverse.
+    """
+    if not check:
+        return matrix
+    if is_concrete(matrix):
+        rcond = np.asarray(reciprocal_condition(matrix))
+        if not np.all(np.isfinite(np.asarray(matrix))) or np.any(rcond < RCOND_SINGULAR):
+            raise ValueError(
+                f"{name} is singular (reciprocal condition number "
+                f"{float(np.min(rcond)):.3g}); the equations of motion have no unique "
+                "solution at this state"
+            )
+        return matrix
+    return eqx.error_if(matrix, reciprocal_condition(matrix) < RCOND_SINGULAR, f"{name} is singular")

@@ -1,0 +1,90 @@
+"""Constraint one-forms: the extended Lagrangian L₁ and the Lagrange–d'Alembert solve."""
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._checks import check_regular
+from ._lagrangian import Lagrangian, euler_lagrange_terms
+
+ConstraintForms = Callable[[Float[Array, " n"]], Float[Array, "k n"]]
+
+
+def extended_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int) -> Lagrangian:
+    """L₁ = L + Σₐ λ̇ₐ ωᵃ(q)·q̇ on the coordinates (q, λ) of length n + k (2.7), (2.8).
+
+    The multipliers λ are extra coordinates: λ is cyclic, so the λ-equations give
+    d/dt (ωᵃ·q̇) = 0 (the constraint values are conserved, p_λ = ωᵃ·q̇ (2.34)–(2.35)),
+    and the q-equations are the vakonomic equations with multiplier λ̇.
+
+    **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`; `n` the number
+    of physical coordinates.
+    """
+
+    def L1(Q, Qdot):
+        q, qdot, lamdot = Q[:n], Qdot[:n], Qdot[n:]
+        return L(q, qdot) + jnp.dot(lamdot, constraint_forms(q) @ qdot)
+
+    return L1
+
+
+def constraint_drift(
+    constraint_forms: ConstraintForms, q: Float[Array, " n"], qdot: Float[Array, " n"]
+) -> Float[Array, " k"]:
+    """Ẇ q̇ = (∂(W(q) q̇)/∂q) q̇, the velocity-dependent part of d/dt (W q̇)."""
+    _, drift = jax.jvp(lambda q_: constraint_forms(q_) @ qdot, (q,), (qdot,))
+    return drift
+
+
+def saddle_point_solve(
+    M: Float[Array, "n n"],
+    f: Float[Array, " n"],
+    A: Float[Array, "k n"],
+    b: Float[Array, " k"],
+    *,
+    check: bool = True,
+) -> tuple[Float[Array, " n"], Float[Array, " k"]]:
+    """Solve M q̈ = f + Aᵀμ, A q̈ = b for (q̈, μ) as one linear system.
+
+    The matrix [[M, −Aᵀ], [A, 0]] is regular iff A has full rank and M is definite on
+    ker A; it is the same matrix as the extended mass matrix of L₁ (2.27) up to signs.
+
+    **Raises:** `ValueError` if that matrix is singular (never a pseudo-inverse).
+    """
+    n, k = M.shape[0], A.shape[0]
+    K = jnp.block([[M, -A.T], [A, jnp.zeros((k, k), M.dtype)]])
+    K = check_regular(K, "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
+    sol = jnp.linalg.solve(K, jnp.concatenate([f, b]))
+    return sol[:n], sol[n:]
+
+
+def lagrange_dalembert(
+    L: Lagrangian,
+    constraint_forms: ConstraintForms,
+    q: Float[Array, " n"],
+    qdot: Float[Array, " n"],
+    force: Float[Array, " n"] | None = None,
+    *,
+    stabilization: float = 0.0,
+    check: bool = True,
+) -> tuple[Float[Array, " n"], Float[Array, " k"]]:
+    """q̈ and the multipliers λ of the Lagrange–d'Alembert equations (1.47), (3.1).
+
+        M q̈ = ∂L/∂q − (∂²L/∂q̇∂q) q̇ + Wᵀλ + F,    W q̈ + Ẇ q̇ = −α W q̇.
+
+    The right-hand side −α W q̇ is Baumgarte stabilisation (α = `stabilization`, 1/s):
+    it vanishes on the constraint manifold and makes drift off it decay like e^(−αt).
+
+    **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`; `q`, `qdot`
+    of shape `(n,)`; `force` F of shape `(n,)`.
+
+    **Returns:** `(qddot, lam)`; Wᵀλ is the constraint force.
+    """
+    M, f = euler_lagrange_terms(L, q, qdot)
+    if force is not None:
+        f = f + force
+    W = constraint_forms(q)
+    b = -constraint_drift(constraint_forms, q, qdot) - stabilization * (W @ qdot)
+    return saddle_point_solve(M, f, W, b, check=check)
