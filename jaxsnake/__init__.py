@@ -41,3 +41,4 @@ __version__ = "0.1.0"
 # --- controls, gaits, controllability (issue 3) ---
 
 # --- batch simulation, sharding, optimisation (issue 4) ---
+from ._batch import simulate_batch as simulate_batch

@@ -1,0 +1,326 @@
+"""`simulate_batch`: many trajectories in one jit-compiled call, chunked and sharded.
+
+The batch runs as `vmap` of `simulate` inside `jax.shard_map` over a one-axis device
+`Mesh` ("batch"): each device integrates its own slice of a chunk with its own adaptive
+`while` loop (no cross-device synchronisation per step), and chunks run one after the
+other with a progress bar on the host in between.
+"""
+
+import math
+from collections.abc import Iterable, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from ._dynamics import model_dimension, shape_indices, singularity_indicators
+from ._simulate import (
+    INITIAL_RESIDUAL_TOLERANCE,
+    RANK_TOLERANCE,
+    SINGULAR_TOLERANCE,
+    _as_system,
+    _pad,
+    simulate,
+)
+from ._trajectory import Trajectory
+from .inputs import PrescribedShape, signal_derivatives
+from .systems import num_constraints, num_coordinates
+
+BATCHABLE = ("system", "q0", "qdot0", "p0", "inputs")
+"""The arguments of `simulate_batch` that can carry a batch axis."""
+
+DEFAULT_CHUNK_SIZE = 1024
+"""Trajectories per chunk when `chunk_size` is not given (rounded up to a multiple of
+the number of devices)."""
+
+_AXIS = "batch"
+_NOT_ALLOWED = ("progress_meter", "system", "q0", "qdot0", "p0", "inputs")
+
+
+def _float_array(x):
+    return None if x is None else jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def _batched_names(batch, args: dict) -> tuple[str, ...]:
+    """Names of the batched arguments; `None` means the initial conditions given with
+    two dimensions (B, N)."""
+    if batch is None:
+        names = tuple(n for n in ("q0", "qdot0", "p0") if args[n] is not None and args[n].ndim == 2)
+    else:
+        names = (batch,) if isinstance(batch, str) else tuple(batch)
+        for n in names:
+            if n not in BATCHABLE:
+                raise ValueError(f"batch names arguments among {BATCHABLE}, got {n!r}")
+            if args[n] is None:
+                raise ValueError(f"{n} is listed in batch but not given")
+    if not names:
+        raise ValueError(
+            "nothing is batched: give q0/qdot0/p0 of shape (B, N) or name the batched "
+            f"arguments in batch= (among {BATCHABLE})"
+        )
+    return names
+
+
+def _batch_size(args: dict, names: Sequence[str]) -> int:
+    sizes = {}
+    for n in names:
+        leaves = [x for x in jax.tree.leaves(args[n]) if eqx.is_array(x)]
+        if not leaves:
+            raise ValueError(f"{n} is listed in batch but has no array leaves")
+        for x in leaves:
+            if x.ndim == 0:
+                raise ValueError(f"every array of the batched argument {n} needs a leading batch axis")
+            sizes.setdefault(x.shape[0], n)
+    if len(sizes) != 1:
+        raise ValueError(
+            "batched arguments disagree on the batch size: "
+            + ", ".join(f"{n}: {b}" for b, n in sizes.items())
+        )
+    (B,) = sizes
+    if B == 0:
+        raise ValueError("the batch is empty")
+    return B
+
+
+def _check_initial(args: dict, names, kwargs) -> None:
+    """The checks `simulate` makes on concrete initial data, for every batch element
+    (under `vmap` they cannot run inside `simulate`). Raises `ValueError` naming the
+    first bad element."""
+    for n in ("q0", "qdot0", "p0"):
+        x = args[n]
+        if x is None:
+            continue
+        bad = ~np.isfinite(np.asarray(x))
+        if bad.any():
+            where = np.argwhere(bad)[0]
+            raise ValueError(
+                f"{n} contains NaN or inf (batch element {where[0]})"
+                if n in names
+                else f"{n} contains NaN or inf"
+            )
+    system, inputs = args["system"], args["inputs"]
+    model = kwargs.get("model", "extended")
+    t0 = kwargs.get("t0", 0.0)
+    in_axes = {n: (0 if n in names else None) for n in ("system", "q0", "qdot0", "inputs")}
+    if args["qdot0"] is None:  # the residual check needs qdot0; p0 gives it via the solve
+        in_axes["qdot0"] = None
+
+    def indicators(system, q0, qdot0, inputs):
+        N = model_dimension(system, model)
+        n = num_coordinates(system)
+        if q0.shape[-1] not in (N, n):
+            return jnp.ones(3)  # the shape error is raised, with its message, by simulate
+        q0 = _pad(q0, N)
+        if isinstance(inputs, PrescribedShape):
+            s, sdot, _ = signal_derivatives(inputs.signal, jnp.asarray(t0, q0.dtype))
+            if s.shape != (len(system.inputs),):
+                return jnp.ones(3)
+            q0 = q0.at[shape_indices(system)].set(s)
+            if qdot0 is not None:
+                qdot0 = _pad(qdot0, N).at[shape_indices(system)].set(sdot)
+        rank, matrix = singularity_indicators(system, q0)
+        residual = jnp.zeros(())
+        if model == "nonholonomic" and num_constraints(system) and qdot0 is not None and qdot0.shape == (n,):
+            viol = jnp.max(jnp.abs(system.constraint_forms(q0[:n]) @ qdot0))
+            residual = viol / (1.0 + jnp.max(jnp.abs(qdot0)))
+        return jnp.stack([jnp.abs(rank), jnp.abs(matrix), residual])
+
+    axes = tuple(in_axes[n] for n in ("system", "q0", "qdot0", "inputs"))
+    values = eqx.filter_jit(eqx.filter_vmap(indicators, in_axes=axes))(
+        system, args["q0"], args["qdot0"], inputs
+    )
+    values = np.asarray(values)
+    for col, limit, message in (
+        (
+            0,
+            RANK_TOLERANCE,
+            "the initial configuration is singular: the constraint one-forms lose rank there",
+        ),
+        (
+            1,
+            SINGULAR_TOLERANCE,
+            "the initial configuration is singular: the system matrix (2.27) is singular there",
+        ),
+    ):
+        bad = np.flatnonzero(values[:, col] < limit)
+        if bad.size:
+            raise ValueError(f"{message} (batch element {bad[0]})")
+    bad = np.flatnonzero(values[:, 2] > INITIAL_RESIDUAL_TOLERANCE)
+    if bad.size:
+        raise ValueError(
+            f"qdot0 violates the constraints (batch element {bad[0]}); use "
+            "jaxsnake.project_velocities to make it consistent"
+        )
+
+
+def _make_mesh(devices) -> Mesh:
+    devices = jax.devices() if devices is None else list(devices)
+    if not devices:
+        raise ValueError("devices must not be empty")
+    return Mesh(np.asarray(devices), (_AXIS,))
+
+
+def _slice_pad(x, start: int, size: int):
+    """Rows start:start+size of x (host NumPy), padded by repeating the last row."""
+    part = x[start : start + size]
+    if part.shape[0] < size:
+        part = np.concatenate([part, np.repeat(part[-1:], size - part.shape[0], axis=0)])
+    return part
+
+
+def _to_global(x, sharding: NamedSharding):
+    """A global array from the host copy `x` that every process holds (works on one host
+    and on several after `jax.distributed.initialize`)."""
+    x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index])
+
+
+def _to_host(x):
+    if x.is_fully_addressable:
+        return np.asarray(x)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+
+def _merge(batched: dict, shared: dict) -> dict:
+    return {n: (batched[n] if n in batched else shared[n]) for n in BATCHABLE}
+
+
+def _single_run(a: dict, kwargs: dict):
+    return simulate(a["system"], a["q0"], a["qdot0"], p0=a["p0"], inputs=a["inputs"], **kwargs)
+
+
+@eqx.filter_jit
+def _run_chunk(batched: dict, shared: dict, kwargs: dict, mesh: Mesh):
+    """One chunk: `vmap(simulate)` over the leading axis of `batched`, inside `shard_map`
+    so that each device runs its own slice with its own adaptive loop. Returns the
+    array leaves of the batched `Trajectory`."""
+    b_arr, b_static = eqx.partition(batched, eqx.is_array)
+    s_arr, s_static = eqx.partition(shared, eqx.is_array)
+
+    def one(b, s):
+        a = _merge(eqx.combine(b, b_static), eqx.combine(s, s_static))
+        return eqx.filter(_single_run(a, kwargs), eqx.is_array)
+
+    def local(b, s):
+        return jax.vmap(one, in_axes=(0, None))(b, s)
+
+    sharded = jax.shard_map(local, mesh=mesh, in_specs=(P(_AXIS), P()), out_specs=P(_AXIS), check_vma=False)
+    return sharded(b_arr, s_arr)
+
+
+def simulate_batch(
+    system,
+    q0,
+    qdot0=None,
+    *,
+    p0=None,
+    inputs=None,
+    batch: str | Iterable[str] | None = None,
+    chunk_size: int | None = None,
+    progress: bool = True,
+    devices: Sequence[jax.Device] | None = None,
+    **simulate_kwargs,
+) -> Trajectory:
+    """Simulate a batch of trajectories: `vmap` of `jaxsnake.simulate`, jit-compiled once,
+    run in chunks and sharded over devices.
+
+    **Which arguments are batched** (`batch`): a name or a sequence of names among
+    `"system"`, `"q0"`, `"qdot0"`, `"p0"`, `"inputs"`. A batched argument is a PyTree
+    every array leaf of which has a leading batch axis of the same size B (e.g. a
+    `Snakeboard(SnakeboardParams(m=ms, r=rs, J0=..., J1=...))` with `ms.shape == (B,)`, a
+    `PrescribedShape(SinusoidalGait(amplitude=(B, 2), omega=(B, 2), phase=(B, 2)))`);
+    the other arguments are shared by all elements. To batch only some leaves of a
+    PyTree, broadcast the others, e.g. `jax.tree.map(lambda x: jnp.broadcast_to(x,
+    (B,) + x.shape), params)`. `batch=None` (default) batches the initial conditions
+    `q0`, `qdot0`, `p0` that are given with two dimensions (B, N).
+
+    **Arguments:**
+    - `system`, `q0`, `qdot0`, `p0`, `inputs`: as for `simulate`, with a batch axis where
+      batched.
+    - `chunk_size`: trajectories integrated at once (default `DEFAULT_CHUNK_SIZE`, at
+      most B); rounded up to a multiple of the number of devices. The last chunk is
+      padded (by repeating its last element, then dropped), so one compilation serves
+      every chunk. Smaller chunks use less memory; a `vmap` of an adaptive solver runs
+      each chunk for as many steps as its slowest element needs.
+    - `progress`: a tqdm progress bar on the host, advanced after each chunk.
+    - `devices`: the devices to shard each chunk over (default `jax.devices()`: every
+      GPU of a machine, or every device of every host after `jax.distributed.initialize`;
+      on CPU, `XLA_FLAGS=--xla_force_host_platform_device_count=K` or
+      `jax.config.update("jax_num_cpu_devices", K)` before JAX starts makes K devices).
+    - `**simulate_kwargs`: everything else `simulate` takes (`t1`, `t0`, `ts`, `model`,
+      `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`, `adjoint`,
+      `max_steps`, `stop_at_singularity`, `stabilization`), shared by all elements.
+
+    **Returns:** a `Trajectory` each array leaf of which has a leading axis B (element i
+    equals `simulate` on element i of the batched arguments, to round-off).
+
+    **Raises:** `ValueError` for an unknown or missing batched argument, batched leaves
+    with different leading sizes or without a batch axis, an empty batch, a non-positive
+    `chunk_size`, initial data with NaN/inf, a singular or (nonholonomic) inconsistent
+    initial state (naming the first bad element), and everything `simulate` raises.
+    """
+    for name in simulate_kwargs:
+        if name in _NOT_ALLOWED:
+            raise ValueError(f"simulate_batch does not take {name}=")
+    if "t1" not in simulate_kwargs:
+        raise ValueError("simulate_batch needs the final time t1=")
+    if qdot0 is None and p0 is None:
+        raise ValueError("give the initial velocities qdot0 or the initial momenta p0")
+    if qdot0 is not None and p0 is not None:
+        raise ValueError("give qdot0 or p0, not both")
+    if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    args = dict(
+        system=_as_system(system),
+        q0=_float_array(q0),
+        qdot0=_float_array(qdot0),
+        p0=_float_array(p0),
+        inputs=inputs,
+    )
+    names = _batched_names(batch, args)
+    B = _batch_size(args, names)
+    _check_initial(args, names, simulate_kwargs)
+
+    mesh = _make_mesh(devices)
+    ndev = mesh.devices.size
+    chunk = min(B, DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size))
+    chunk = ndev * math.ceil(chunk / ndev)
+
+    kwargs = dict(simulate_kwargs)
+    b_sharding = NamedSharding(mesh, P(_AXIS))
+    r_sharding = NamedSharding(mesh, P())
+    arrays, static = eqx.partition(args, eqx.is_array)
+    host = jax.tree.map(np.asarray, {n: arrays[n] for n in names})
+    shared = {
+        n: eqx.combine(jax.tree.map(lambda x: _to_global(x, r_sharding), arrays[n]), static[n])
+        for n in BATCHABLE
+        if n not in names
+    }
+
+    def chunk_args(start):
+        part = jax.tree.map(lambda x: _to_global(_slice_pad(x, start, chunk), b_sharding), host)
+        return {n: eqx.combine(part[n], static[n]) for n in names}
+
+    # The static part of the result (system class, model, ...), from one element.
+    element = {
+        n: eqx.combine(jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), host[n]), static[n])
+        for n in names
+    }
+    template = eqx.filter_eval_shape(lambda a: _single_run(_merge(a, shared), kwargs), element)
+    template = eqx.filter(template, lambda x: not isinstance(x, jax.ShapeDtypeStruct))
+
+    from tqdm.auto import tqdm
+
+    pieces = []
+    with tqdm(total=B, desc="simulate_batch", unit="traj", disable=not progress) as bar:
+        for start in range(0, B, chunk):
+            out = _run_chunk(chunk_args(start), shared, kwargs, mesh)
+            pieces.append(jax.tree.map(_to_host, out))
+            bar.update(min(chunk, B - start))
+    leaves = jax.tree.map(lambda *xs: jnp.asarray(np.concatenate(xs)[:B]), *pieces)
+    return eqx.combine(leaves, template)
