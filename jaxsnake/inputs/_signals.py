@@ -38,7 +38,8 @@ class SinusoidalGait(AbstractSignal):
     Fields `amplitude` (rad, or N·m as a torque), `omega` (rad/s), `phase` (rad), each
     of shape `(m,)`. Presets `drive` (ω_ψ = ω_φ: the board accelerates along its
     heading), `rotate` (ω_ψ = 2ω_φ: it turns nearly in place) and `park`
-    (ω_ψ : ω_φ = 3 : 2: net sideways motion).
+    (ω_ψ : ω_φ = 3 : 2: net sideways motion), tuned on the realistic board as
+    prescribed shapes (see each preset for the measured motion).
     """
 
     amplitude: Float[Array, " m"] = eqx.field(converter=_as_vector)
@@ -67,15 +68,37 @@ class SinusoidalGait(AbstractSignal):
         return cls(*[[rows[0][i], rows[1][i]] for i in range(3)])
 
     @classmethod
-    def drive(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=jnp.pi / 2) -> "SinusoidalGait":
+    def drive(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=jnp.pi) -> "SinusoidalGait":
+        """ψ = a_ψ sin ωt, φ = a_φ sin(ωt + δ) at the same frequency, δ = π by default.
+
+        As a prescribed shape on `SnakeboardParams.realistic()` (nonholonomic model, from
+        rest) the board accelerates forward along its heading θ = 0: x grows like t²
+        (1.76 m after two periods, 4π s, then 6.35 m after 8π s) while θ oscillates about 0
+        and y stays below 0.06 m. δ = 0 drives backwards; δ = ±π/2 hardly moves.
+        """
         return cls([a_psi, a_phi], [omega, omega], [0.0, phase])
 
     @classmethod
     def rotate(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> "SinusoidalGait":
+        """ψ = a_ψ sin 2ωt, φ = a_φ sin(ωt + δ): the rotor at twice the axle frequency.
+
+        On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) the heading
+        turns by +0.505 rad per period 2π/ω while the centre stays within 0.12 m of the
+        start (after 4π s: Δθ = 1.01 rad, displacement 0.08 m). δ = π turns the same way
+        with the mirrored path.
+        """
         return cls([a_psi, a_phi], [2 * omega, omega], [0.0, phase])
 
     @classmethod
-    def park(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> "SinusoidalGait":
+    def park(cls, a_psi=1.5, a_phi=0.7, omega=1.0, phase=jnp.pi) -> "SinusoidalGait":
+        """ψ = a_ψ sin(3ωt/2), φ = a_φ sin(ωt + δ): three rotor oscillations per two axle
+        oscillations ("parallel parking").
+
+        On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) each period
+        4π/ω moves the board 0.71 m sideways (+y, to its left) with no net change of x or
+        of the heading (both return to 0 to 1e-9); x swings by ±0.7 m within the period.
+        δ = 0 moves it to the right.
+        """
         return cls([a_psi, a_phi], [1.5 * omega, omega], [0.0, phase])
 
 
