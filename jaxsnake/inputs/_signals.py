@@ -83,7 +83,7 @@ class SinusoidalGait(AbstractSignal):
         """ψ = a_ψ sin 2ωt, φ = a_φ sin(ωt + δ): the rotor at twice the axle frequency.
 
         On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) the heading
-        turns by +0.505 rad per period 2π/ω while the centre stays within 0.12 m of the
+        turns by +0.505 rad per period 2π/ω while the centre stays within 0.16 m of the
         start (after 4π s: Δθ = 1.01 rad, displacement 0.08 m). δ = π turns the same way
         with the mirrored path.
         """
