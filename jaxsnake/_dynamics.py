@@ -11,6 +11,7 @@ import numpy as np
 
 from . import mechanics
 from .inputs import AbstractTorque, PrescribedShape, signal_derivatives
+from .mechanics._linalg import block_det, block_solve
 from .systems import AbstractSystem, coordinate_index, input_matrix, num_constraints, num_coordinates
 
 MODELS = ("extended", "nonholonomic")
@@ -45,10 +46,23 @@ class Dynamics(eqx.Module):
     """The ODE vector field y' = f(t, y, args) with args = (system, inputs, α).
 
     Only static metadata lives here, so equal configurations share one compilation.
+    `linear_solver` ("lu" or "schur", see `mechanics._linalg`) picks how the mass or
+    saddle-point matrix is solved.
     """
 
     model: str = eqx.field(static=True)
     formulation: str = eqx.field(static=True)
+    linear_solver: str = eqx.field(static=True, default="lu")
+
+    def matrix_solve(self, system):
+        """The solve `(K, rhs) -> K⁻¹ rhs` of the model's matrices, or `None` for
+        `jnp.linalg.solve`. Every matrix solved here is [[M, C], [A, 0]] with M the
+        n × n mass matrix of L and a zero trailing block (L₁ is linear in λ̇; prescribed
+        shapes do not act on λ), which "schur" exploits."""
+        if self.linear_solver == "lu":
+            return None
+        n = num_coordinates(system)
+        return lambda K, rhs: block_solve(K, rhs, n)
 
     def split(self, system, y):
         N = model_dimension(system, self.model)
@@ -76,20 +90,29 @@ class Dynamics(eqx.Module):
             _, _, sddot = signal_derivatives(inputs.signal, t)
             rows.append(B.T)
             rhs.append(sddot)
+        fast = self.matrix_solve(system)
         if not rows:
-            return jnp.linalg.solve(M, f), jnp.zeros(0, Q.dtype)
-        return mechanics.saddle_point_solve(M, f, jnp.concatenate(rows), jnp.concatenate(rhs), check=False)
+            solve = jnp.linalg.solve if fast is None else fast
+            return solve(M, f), jnp.zeros(0, Q.dtype)
+        A, b = jnp.concatenate(rows), jnp.concatenate(rhs)
+        if fast is None:
+            return mechanics.saddle_point_solve(M, f, A, b, check=False)
+        k = A.shape[0]
+        K = jnp.block([[M, -A.T], [A, jnp.zeros((k, k), M.dtype)]])
+        sol = fast(K, jnp.concatenate([f, b]))
+        return sol[:N], sol[N:]
 
     def __call__(self, t, y, args):
         system, inputs, stabilization = args
         if self.formulation == "hamiltonian":
             Q, P = self.split(system, y)
             L = model_lagrangian(system, self.model)
-            H = mechanics.hamiltonian(L)
+            solve = self.matrix_solve(system)
+            H = mechanics.hamiltonian(L, solve=solve)
             force = None
             if isinstance(inputs, AbstractTorque):
                 n = num_coordinates(system)
-                Qdot = mechanics.velocities(L, Q, P, check=False)
+                Qdot = mechanics.velocities(L, Q, P, check=False, solve=solve)
                 B = jnp.asarray(input_matrix(system, Q.shape[0]), Q.dtype)
                 force = B @ inputs(t, Q[:n], Qdot[:n])
             Qdot, Pdot = mechanics.hamiltons_equations(H, Q, P, force)
@@ -106,7 +129,7 @@ def signed_hadamard_ratio(A):
     return sign * jnp.exp(logdet - jnp.sum(jnp.log(jnp.linalg.norm(A, axis=-1))))
 
 
-def singularity_indicators(system: AbstractSystem, q):
+def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu"):
     """(rank indicator, matrix indicator) at q: real numbers that vanish where the
     constraint one-forms lose rank and where the system matrix K(q) is singular.
 
@@ -114,7 +137,8 @@ def singularity_indicators(system: AbstractSystem, q):
     simple zeros of det K (φ = ±60° for the thesis snakeboard (2.25)). A system that
     defines `constraint_rank_indicator(q)` (the snakeboard: cos φ) provides a rank
     indicator that changes sign through the rank loss; otherwise the non-negative
-    Gram ratio det(WWᵀ)/Π‖ωᵃ‖² is used.
+    Gram ratio det(WWᵀ)/Π‖ωᵃ‖² is used. `linear_solver="schur"` computes det K by the
+    Schur complement (`mechanics._linalg.block_det`) instead of an LU factorisation.
     """
     n = num_coordinates(system)
     W = system.constraint_forms(q[:n])
@@ -124,7 +148,10 @@ def singularity_indicators(system: AbstractSystem, q):
         rank = jnp.ones((), q.dtype)
     else:
         rank = signed_hadamard_ratio(W @ W.T)
-    return rank, signed_hadamard_ratio(system_matrix(system, q))
+    K = system_matrix(system, q)
+    if linear_solver == "schur":
+        return rank, block_det(K, n) / jnp.prod(jnp.linalg.norm(K, axis=-1))
+    return rank, signed_hadamard_ratio(K)
 
 
 def shape_indices(system) -> np.ndarray:

@@ -20,6 +20,7 @@ from ._dynamics import (
 from ._trajectory import Trajectory, mask_after_stop
 from .inputs import AbstractInput, AbstractTorque, PrescribedShape, signal_derivatives
 from .mechanics._checks import is_concrete
+from .mechanics._linalg import check_linear_solver
 from .systems import (
     AbstractSystem,
     Snakeboard,
@@ -105,6 +106,7 @@ def simulate(
     stop_at_singularity: bool = True,
     stabilization: float = 1.0,
     progress_meter: diffrax.AbstractProgressMeter | None = None,
+    linear_solver: str = "lu",
 ) -> Trajectory:
     """Integrate a mechanical system with diffrax.
 
@@ -131,6 +133,11 @@ def simulate(
       `rtol` = `atol` = 1e-10.
     - `stop_at_singularity`: stop, by a diffrax event located by Newton's method, where
       the constraints lose rank or the system matrix (2.27) becomes singular.
+    - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`) or `"schur"`: the
+      saddle-point matrices [[M, C], [A, 0]] solved by the Schur complement in
+      elementwise operations (`mechanics._linalg.schur_solve`), several times faster in
+      a `vmap`/batch on CPU; it needs non-vanishing leading principal minors of the
+      mass matrix M of L (true for a positive definite kinetic energy and for (2.25)).
 
     **Returns:** a `Trajectory`.
 
@@ -148,6 +155,7 @@ def simulate(
         raise ValueError("the hamiltonian formulation is available for the extended model only")
     if formulation == "hamiltonian" and isinstance(inputs, PrescribedShape):
         raise ValueError("prescribed shape inputs need formulation='lagrangian'")
+    check_linear_solver(linear_solver)
     if inputs is not None and not isinstance(inputs, AbstractInput):
         raise ValueError(f"inputs must be a Torque, FeedbackTorque or PrescribedShape, got {inputs!r}")
     for name, tol in (("rtol", rtol), ("atol", atol)):
@@ -187,7 +195,7 @@ def simulate(
         if u.shape != (m,):
             raise ValueError(f"the torque must have {m} components {system.inputs}, got {u.shape}")
 
-    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0)))
+    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0, linear_solver)))
     if is_concrete(q0, qdot0):
         rank, matrix = (abs(float(v)) for v in singularity_indicators(system, q0))
         if rank < RANK_TOLERANCE:
@@ -217,7 +225,7 @@ def simulate(
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     progress_meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter
     return _integrate(
-        Dynamics(model, formulation),
+        Dynamics(model, formulation, linear_solver),
         system,
         inputs,
         y0,
@@ -236,17 +244,17 @@ def simulate(
     )
 
 
-def _singularity_margins(system, y, N: int, signs):
+def _singularity_margins(system, y, N: int, signs, linear_solver: str = "lu"):
     """How far the state is from each singular set: sign(indicator at t0) · indicator −
     tol, which crosses zero before the indicator does, however large the step."""
-    rank, matrix = singularity_indicators(system, y[:N])
+    rank, matrix = singularity_indicators(system, y[:N], linear_solver)
     return signs[0] * rank - RANK_TOLERANCE, signs[1] * matrix - SINGULAR_TOLERANCE
 
 
-def _singularity_event(N: int, signs):
+def _singularity_event(N: int, signs, linear_solver: str = "lu"):
     # One scalar condition (the nearer margin), so bisection can locate the crossing.
     def condition(t, y, args, **kwargs):
-        return jnp.minimum(*_singularity_margins(args[0], y, N, signs))
+        return jnp.minimum(*_singularity_margins(args[0], y, N, signs, linear_solver))
 
     return diffrax.Event(condition, root_finder=optx.Bisection(rtol=1e-12, atol=1e-12))
 
@@ -282,7 +290,7 @@ def _integrate(
 ):
     N = model_dimension(system, dynamics.model)
     args = (system, inputs, stabilization)
-    event = _singularity_event(N, signs) if stop_at_singularity else None
+    event = _singularity_event(N, signs, dynamics.linear_solver) if stop_at_singularity else None
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(dynamics),
         solver,
@@ -305,7 +313,7 @@ def _integrate(
     t_stop = sol.ts[last]
     y_final = sol.ys[last]
     valid = jnp.arange(ts.shape[0]) < last
-    status = _status(sol, *_singularity_margins(system, y_final, N, signs))
+    status = _status(sol, *_singularity_margins(system, y_final, N, signs, dynamics.linear_solver))
     ys = jnp.where(valid[:, None], sol.ys[:-1], y0)
     L = model_lagrangian(system, dynamics.model)
     n = num_coordinates(system)
@@ -314,7 +322,7 @@ def _integrate(
         Q, second = dynamics.split(system, y)
         if dynamics.formulation == "hamiltonian":
             P = second
-            Qdot = mechanics.velocities(L, Q, P, check=False)
+            Qdot = mechanics.velocities(L, Q, P, check=False, solve=dynamics.matrix_solve(system))
         else:
             Qdot = second
             P = mechanics.momenta(L, Q, Qdot)

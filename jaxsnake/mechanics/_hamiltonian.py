@@ -14,25 +14,33 @@ Hamiltonian = Callable[[Float[Array, " n"], Float[Array, " n"]], Float[Array, ""
 
 
 def velocities(
-    L: Lagrangian, q: Float[Array, " n"], p: Float[Array, " n"], *, check: bool = True
+    L: Lagrangian,
+    q: Float[Array, " n"],
+    p: Float[Array, " n"],
+    *,
+    check: bool = True,
+    solve: Callable | None = None,
 ) -> Float[Array, " n"]:
     """The inverse Legendre map q̇(q, p) for an L quadratic in q̇.
 
     With L = ½ q̇ᵀM(q)q̇ + b(q)·q̇ − V(q), p = M q̇ + b, so q̇ = M⁻¹(p − b); for L₁ of the
-    snakeboard this is q̇ = a⁻¹ p, (2.38)–(2.42).
+    snakeboard this is q̇ = a⁻¹ p, (2.38)–(2.42). `solve(M, rhs)` replaces
+    `jnp.linalg.solve` (e.g. a structured solve for batches).
 
     **Raises:** `ValueError` if M is singular (no Legendre transform exists there).
     """
     zero = jnp.zeros_like(q)
     M = check_regular(mass_matrix(L, q, zero), "the mass matrix ∂²L/∂q̇²", check)
-    return jnp.linalg.solve(M, p - momenta(L, q, zero))
+    solve = jnp.linalg.solve if solve is None else solve
+    return solve(M, p - momenta(L, q, zero))
 
 
-def hamiltonian(L: Lagrangian, *, check: bool = False) -> Hamiltonian:
-    """H(q, p) = p·q̇ − L(q, q̇) with q̇ = q̇(q, p) (1.37); for L₁ this is ½ pᵀa⁻¹p (2.28)."""
+def hamiltonian(L: Lagrangian, *, check: bool = False, solve: Callable | None = None) -> Hamiltonian:
+    """H(q, p) = p·q̇ − L(q, q̇) with q̇ = q̇(q, p) (1.37); for L₁ this is ½ pᵀa⁻¹p (2.28).
+    `solve` as for `velocities`."""
 
     def H(q, p):
-        qdot = velocities(L, q, p, check=check)
+        qdot = velocities(L, q, p, check=check, solve=solve)
         return jnp.dot(p, qdot) - L(q, qdot)
 
     return H
