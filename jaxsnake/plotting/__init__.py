@@ -10,5 +10,10 @@ from ._figures import save_thesis_figures as save_thesis_figures
 from ._figures import thesis_figure_names as thesis_figure_names
 
 # --- board drawing, paths, animation ---
+# isort: split
+from ._animation import animate_board as animate_board
+from ._board import board_segments as board_segments
+from ._board import draw_board as draw_board
+from ._board import plot_path as plot_path
 
 # --- optimisation plots ---
