@@ -39,6 +39,14 @@ from .systems import initial_state_from_momenta as initial_state_from_momenta
 __version__ = "0.1.0"
 
 # --- controls, gaits, controllability (issue 3) ---
+# isort: split
+from . import controllability as controllability
+from .controllability import accessibility_rank as accessibility_rank
+from .controllability import kinematic_fields as kinematic_fields
+from .controllability import rank_by_depth as rank_by_depth
+from .inputs import signal_derivatives as signal_derivatives
+
+# isort: split
 
 # --- batch simulation, sharding, optimisation (issue 4) ---
 from ._batch import simulate_batch as simulate_batch
