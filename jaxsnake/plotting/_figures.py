@@ -146,7 +146,7 @@ def save_thesis_figures(repro, out_dir, *, dpi: int = 100, progress=None) -> lis
     for fname, idx, pname in ((names[-2], 2, "p3"), (names[-1], 4, "p5")):
         number = fname.split("_")[1]
         ax = plot_time_series(ham.ts, p[:, idx], name=pname)
-        ax.set_title(f"Figure 2.{number}: {pname} (Hamiltonian formulation)")
+        ax.set_title(f"Figure 2.{number}: {axis_label(pname).split(' = ')[0]} (Hamiltonian formulation)")
         save(ax.figure, fname)
     save(plot_formulation_comparison(lag, ham), COMPARISON_FIGURE)
     return paths
