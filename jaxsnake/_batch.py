@@ -85,28 +85,10 @@ def _batch_size(args: dict, names: Sequence[str]) -> int:
     return B
 
 
-def _check_initial(args: dict, names, kwargs) -> None:
-    """The checks `simulate` makes on concrete initial data, for every batch element
-    (under `vmap` they cannot run inside `simulate`). Raises `ValueError` naming the
-    first bad element."""
-    for n in ("q0", "qdot0", "p0"):
-        x = args[n]
-        if x is None:
-            continue
-        bad = ~np.isfinite(np.asarray(x))
-        if bad.any():
-            where = np.argwhere(bad)[0]
-            raise ValueError(
-                f"{n} contains NaN or inf (batch element {where[0]})"
-                if n in names
-                else f"{n} contains NaN or inf"
-            )
-    system, inputs = args["system"], args["inputs"]
-    model = kwargs.get("model", "extended")
-    t0 = kwargs.get("t0", 0.0)
-    in_axes = {n: (0 if n in names else None) for n in ("system", "q0", "qdot0", "inputs")}
-    if args["qdot0"] is None:  # the residual check needs qdot0; p0 gives it via the solve
-        in_axes["qdot0"] = None
+@eqx.filter_jit
+def _initial_indicators(system, q0, qdot0, inputs, axes, model, t0):
+    """(|rank indicator|, |matrix indicator|, relative constraint residual) of each
+    element's initial state, as `simulate` computes them."""
 
     def indicators(system, q0, qdot0, inputs):
         N = model_dimension(system, model)
@@ -114,6 +96,8 @@ def _check_initial(args: dict, names, kwargs) -> None:
         if q0.shape[-1] not in (N, n):
             return jnp.ones(3)  # the shape error is raised, with its message, by simulate
         q0 = _pad(q0, N)
+        if qdot0 is not None and qdot0.shape[-1] not in (N, n):
+            return jnp.ones(3)
         if isinstance(inputs, PrescribedShape):
             s, sdot, _ = signal_derivatives(inputs.signal, jnp.asarray(t0, q0.dtype))
             if s.shape != (len(system.inputs),):
@@ -123,31 +107,44 @@ def _check_initial(args: dict, names, kwargs) -> None:
                 qdot0 = _pad(qdot0, N).at[shape_indices(system)].set(sdot)
         rank, matrix = singularity_indicators(system, q0)
         residual = jnp.zeros(())
-        if model == "nonholonomic" and num_constraints(system) and qdot0 is not None and qdot0.shape == (n,):
-            viol = jnp.max(jnp.abs(system.constraint_forms(q0[:n]) @ qdot0))
+        if model == "nonholonomic" and num_constraints(system) and qdot0 is not None:
+            viol = jnp.max(jnp.abs(system.constraint_forms(q0[:n]) @ qdot0[:n]))
             residual = viol / (1.0 + jnp.max(jnp.abs(qdot0)))
         return jnp.stack([jnp.abs(rank), jnp.abs(matrix), residual])
 
-    axes = tuple(in_axes[n] for n in ("system", "q0", "qdot0", "inputs"))
-    values = eqx.filter_jit(eqx.filter_vmap(indicators, in_axes=axes))(
-        system, args["q0"], args["qdot0"], inputs
+    return eqx.filter_vmap(indicators, in_axes=axes)(system, q0, qdot0, inputs)
+
+
+def _check_initial(args: dict, names, kwargs) -> None:
+    """The checks `simulate` makes on concrete initial data, for every batch element
+    (under `vmap` they cannot run inside `simulate`). Raises `ValueError` naming the
+    first bad element."""
+    for n in ("q0", "qdot0", "p0"):
+        x = args[n]
+        if x is not None and not np.all(np.isfinite(np.asarray(x))):
+            where = np.argwhere(~np.isfinite(np.asarray(x)))[0]
+            raise ValueError(
+                f"{n} contains NaN or inf" + (f" (batch element {where[0]})" if n in names else "")
+            )
+    axes = tuple(0 if n in names else None for n in ("system", "q0", "qdot0", "inputs"))
+    values = _initial_indicators(
+        args["system"],
+        args["q0"],
+        args["qdot0"],
+        args["inputs"],
+        axes,
+        kwargs.get("model", "extended"),
+        float(kwargs.get("t0", 0.0)),
     )
     values = np.asarray(values)
-    for col, limit, message in (
-        (
-            0,
-            RANK_TOLERANCE,
-            "the initial configuration is singular: the constraint one-forms lose rank there",
-        ),
-        (
-            1,
-            SINGULAR_TOLERANCE,
-            "the initial configuration is singular: the system matrix (2.27) is singular there",
-        ),
+    singular = "the initial configuration is singular: "
+    for col, limit, what in (
+        (0, RANK_TOLERANCE, "the constraint one-forms lose rank there"),
+        (1, SINGULAR_TOLERANCE, "the system matrix (2.27) is singular there"),
     ):
         bad = np.flatnonzero(values[:, col] < limit)
         if bad.size:
-            raise ValueError(f"{message} (batch element {bad[0]})")
+            raise ValueError(f"{singular}{what} (batch element {bad[0]})")
     bad = np.flatnonzero(values[:, 2] > INITIAL_RESIDUAL_TOLERANCE)
     if bad.size:
         raise ValueError(
@@ -198,19 +195,23 @@ def _single_run(a: dict, kwargs: dict):
 def _run_chunk(batched: dict, shared: dict, kwargs: dict, mesh: Mesh):
     """One chunk: `vmap(simulate)` over the leading axis of `batched`, inside `shard_map`
     so that each device runs its own slice with its own adaptive loop. Returns the
-    array leaves of the batched `Trajectory`."""
+    batched `Trajectory` (its non-array parts are static outputs of the jit)."""
     b_arr, b_static = eqx.partition(batched, eqx.is_array)
     s_arr, s_static = eqx.partition(shared, eqx.is_array)
+    static_out = []
 
     def one(b, s):
         a = _merge(eqx.combine(b, b_static), eqx.combine(s, s_static))
-        return eqx.filter(_single_run(a, kwargs), eqx.is_array)
+        arrays, static = eqx.partition(_single_run(a, kwargs), eqx.is_array)
+        static_out.append(static)  # trace-time side channel: the Trajectory's static part
+        return arrays
 
     def local(b, s):
         return jax.vmap(one, in_axes=(0, None))(b, s)
 
     sharded = jax.shard_map(local, mesh=mesh, in_specs=(P(_AXIS), P()), out_specs=P(_AXIS), check_vma=False)
-    return sharded(b_arr, s_arr)
+    arrays = sharded(b_arr, s_arr)
+    return eqx.combine(arrays, static_out[0])
 
 
 def simulate_batch(
@@ -224,6 +225,7 @@ def simulate_batch(
     chunk_size: int | None = None,
     progress: bool = True,
     devices: Sequence[jax.Device] | None = None,
+    cost_hint=None,
     **simulate_kwargs,
 ) -> Trajectory:
     """Simulate a batch of trajectories: `vmap` of `jaxsnake.simulate`, jit-compiled once,
@@ -252,17 +254,24 @@ def simulate_batch(
       GPU of a machine, or every device of every host after `jax.distributed.initialize`;
       on CPU, `XLA_FLAGS=--xla_force_host_platform_device_count=K` or
       `jax.config.update("jax_num_cpu_devices", K)` before JAX starts makes K devices).
+    - `cost_hint`: `None`, an array (B,) of estimated costs (e.g. expected step counts),
+      or `"speed"` (the largest |q̇₀| (or |p₀|) of each element). The batch is then
+      integrated in the order of the hint, so each chunk (and each device's part of it)
+      holds elements of similar cost and waits less for its slowest one; results come
+      back in the original order, unchanged.
     - `**simulate_kwargs`: everything else `simulate` takes (`t1`, `t0`, `ts`, `model`,
       `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`, `adjoint`,
-      `max_steps`, `stop_at_singularity`, `stabilization`), shared by all elements.
+      `max_steps`, `stop_at_singularity`, `stabilization`, `linear_solver`), shared by
+      all elements. `linear_solver="schur"` is several times faster in a batch on CPU.
 
     **Returns:** a `Trajectory` each array leaf of which has a leading axis B (element i
     equals `simulate` on element i of the batched arguments, to round-off).
 
     **Raises:** `ValueError` for an unknown or missing batched argument, batched leaves
     with different leading sizes or without a batch axis, an empty batch, a non-positive
-    `chunk_size`, initial data with NaN/inf, a singular or (nonholonomic) inconsistent
-    initial state (naming the first bad element), and everything `simulate` raises.
+    `chunk_size`, a `cost_hint` of the wrong shape, initial data with NaN/inf, a
+    singular or (nonholonomic) inconsistent initial state (naming the first bad
+    element), and everything `simulate` raises.
     """
     for name in simulate_kwargs:
         if name in _NOT_ALLOWED:
@@ -296,6 +305,9 @@ def simulate_batch(
     r_sharding = NamedSharding(mesh, P())
     arrays, static = eqx.partition(args, eqx.is_array)
     host = jax.tree.map(np.asarray, {n: arrays[n] for n in names})
+    order = _order(cost_hint, args, B)
+    if order is not None:
+        host = jax.tree.map(lambda x: x[order], host)
     shared = {
         n: eqx.combine(jax.tree.map(lambda x: _to_global(x, r_sharding), arrays[n]), static[n])
         for n in BATCHABLE
@@ -306,21 +318,39 @@ def simulate_batch(
         part = jax.tree.map(lambda x: _to_global(_slice_pad(x, start, chunk), b_sharding), host)
         return {n: eqx.combine(part[n], static[n]) for n in names}
 
-    # The static part of the result (system class, model, ...), from one element.
-    element = {
-        n: eqx.combine(jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), host[n]), static[n])
-        for n in names
-    }
-    template = eqx.filter_eval_shape(lambda a: _single_run(_merge(a, shared), kwargs), element)
-    template = eqx.filter(template, lambda x: not isinstance(x, jax.ShapeDtypeStruct))
-
     from tqdm.auto import tqdm
 
     pieces = []
     with tqdm(total=B, desc="simulate_batch", unit="traj", disable=not progress) as bar:
         for start in range(0, B, chunk):
             out = _run_chunk(chunk_args(start), shared, kwargs, mesh)
-            pieces.append(jax.tree.map(_to_host, out))
+            arrays, template = eqx.partition(out, eqx.is_array)
+            pieces.append(jax.tree.map(_to_host, arrays))
             bar.update(min(chunk, B - start))
-    leaves = jax.tree.map(lambda *xs: jnp.asarray(np.concatenate(xs)[:B]), *pieces)
-    return eqx.combine(leaves, template)
+    inverse = None if order is None else np.argsort(order)
+
+    def gather(*xs):
+        x = np.concatenate(xs)[:B]
+        return jnp.asarray(x if inverse is None else x[inverse])
+
+    return eqx.combine(jax.tree.map(gather, *pieces), template)
+
+
+def _order(cost_hint, args: dict, B: int):
+    """The permutation that sorts the batch by `cost_hint` (stable), or `None`."""
+    if cost_hint is None:
+        return None
+    if isinstance(cost_hint, str):
+        if cost_hint != "speed":
+            raise ValueError(
+                f"cost_hint must be None, 'speed' or an array of shape ({B},), got {cost_hint!r}"
+            )
+        v = args["qdot0"] if args["qdot0"] is not None else args["p0"]
+        v = np.asarray(v)
+        if v.ndim != 2:
+            return None  # the velocities are shared: nothing to sort by
+        cost_hint = np.max(np.abs(v), axis=1)
+    hint = np.asarray(cost_hint, dtype=float)
+    if hint.shape != (B,) or not np.all(np.isfinite(hint)):
+        raise ValueError(f"cost_hint must be a finite array of shape ({B},), got shape {hint.shape}")
+    return np.argsort(hint, kind="stable")
