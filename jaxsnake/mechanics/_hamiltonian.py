@@ -64,6 +64,8 @@ def complete_state(
     qdot: Float[Array, " n"],
     p: Float[Array, " n"],
     known_velocity: Bool[Array, " n"],
+    *,
+    check: bool = True,
 ) -> tuple[Float[Array, " n"], Float[Array, " n"]]:
     """Velocities and momenta from a mix of known velocities and known momenta.
 
@@ -81,6 +83,6 @@ def complete_state(
     rows = np.flatnonzero(unknown)  # momentum equations that are given
     Ku = M[np.ix_(rows, rows)]
     rhs = p[rows] - b[rows] - M[np.ix_(rows, np.flatnonzero(known))] @ qdot[known]
-    Ku = check_regular(Ku, "the momentum equations for the unknown velocities")
+    Ku = check_regular(Ku, "the momentum equations for the unknown velocities", check)
     qdot_full = qdot.at[rows].set(jnp.linalg.solve(Ku, rhs))
     return qdot_full, M @ qdot_full + b

@@ -3,12 +3,14 @@
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..mechanics import complete_state, mass_matrix, reciprocal_condition
 from ..mechanics import extended_lagrangian as extend
-from ..mechanics._checks import is_concrete
+from ..mechanics._checks import RCOND_SINGULAR, is_concrete
 from ._base import AbstractSystem
 from ._validate import check_positive, warn_unphysical
 
@@ -176,8 +178,6 @@ def initial_state_from_momenta(
     **Raises:** `ValueError` where (2.31)–(2.35) are singular (sin 2φ = 0, the csc 2φ of
     (2.38)) or a value is not finite.
     """
-    from ..mechanics import complete_state
-
     params = SnakeboardParams.thesis() if params is None else params
     values = dict(
         c1=c1,
@@ -202,6 +202,21 @@ def initial_state_from_momenta(
     q = jnp.array([x, y, theta, psi, phi, lambda1, lambda2], dtype=f)
     qdot = jnp.zeros(7, f).at[2].set(thetadot).at[4].set(phidot)
     p = jnp.array([c1, c2, 0.0, c4, 0.0, c6, c7], dtype=f)
-    known_velocity = np.array([False, False, True, False, True, False, False])
-    qdot, p = complete_state(extended_lagrangian(params), q, qdot, p, known_velocity)
+    qdot, p, rcond = _complete_extended_state(params, q, qdot, p)
+    if is_concrete(rcond) and not (float(rcond) > RCOND_SINGULAR and np.all(np.isfinite(qdot))):
+        raise ValueError(
+            f"the momentum equations (2.31)–(2.35) are singular at phi = {float(q[4])!r} "
+            "(sin 2φ = 0: the csc 2φ of (2.38)–(2.42)); no state has these momenta there"
+        )
     return q, qdot, p
+
+
+@jax.jit
+def _complete_extended_state(params, q, qdot, p):
+    # Compiled: eager, op-by-op autodiff of L₁ takes seconds.
+    known_velocity = np.array([False, False, True, False, True, False, False])
+    L1 = extended_lagrangian(params)
+    qdot, p = complete_state(L1, q, qdot, p, known_velocity, check=False)
+    rows = np.flatnonzero(~known_velocity)
+    M = mass_matrix(L1, q, jnp.zeros_like(q))
+    return qdot, p, reciprocal_condition(M[np.ix_(rows, rows)])
