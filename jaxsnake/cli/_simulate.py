@@ -94,7 +94,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--inputs", choices=("shape", "torque"), default="shape")
     p.add_argument("--psi", metavar="A,OMEGA[,PHASE]", help="rotor gait: a sin(omega t + phase)")
     p.add_argument("--phi", metavar="A,OMEGA[,PHASE]", help="wheel gait: a sin(omega t + phase)")
-    p.add_argument("--preset", choices=GAIT_PRESETS, help="a gait preset (default drive)")
+    p.add_argument(
+        "--preset",
+        choices=GAIT_PRESETS,
+        help="a gait preset (default drive); tuned as shape gaits (with --inputs torque: amplitudes in N m)",
+    )
     p.add_argument(
         "--params",
         default="realistic",
