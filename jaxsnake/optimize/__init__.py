@@ -1,0 +1,26 @@
+"""Gradients through trajectories and gait optimisation with optax.
+
+A `GaitProblem` fixes the board, model, input kind and horizon; objectives are
+composable functions of the `Trajectory`; `optimize_gait` runs any optax optimiser on
+them; `optimize_gait_constrained` adds equality constraints (a target pose) by the
+method of multipliers. `drive_task` and `park_task` are the two reference tasks.
+"""
+
+from ._bounds import Box as Box
+from ._objectives import AbstractObjective as AbstractObjective
+from ._objectives import AugmentedLagrangian as AugmentedLagrangian
+from ._objectives import Displacement as Displacement
+from ._objectives import EarlyStopPenalty as EarlyStopPenalty
+from ._objectives import NetRotation as NetRotation
+from ._objectives import ShapeEffort as ShapeEffort
+from ._objectives import TargetPose as TargetPose
+from ._objectives import TorqueEffort as TorqueEffort
+from ._objectives import WeightedSum as WeightedSum
+from ._objectives import trapezoid_weights as trapezoid_weights
+from ._optimize import STOP_REASONS as STOP_REASONS
+from ._optimize import GaitLoss as GaitLoss
+from ._optimize import History as History
+from ._optimize import OptimizationResult as OptimizationResult
+from ._optimize import optimize_gait as optimize_gait
+from ._optimize import optimize_gait_constrained as optimize_gait_constrained
+from ._problem import GaitProblem as GaitProblem

@@ -1,0 +1,112 @@
+"""`GaitProblem`: the fixed part of a gait optimisation — board, model, start, horizon."""
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .._simulate import simulate
+from .._trajectory import Trajectory
+from ..inputs import AbstractSignal, PrescribedShape, Torque
+from ..systems import AbstractSystem, Snakeboard, SnakeboardParams
+
+INPUT_KINDS = ("shape", "torque")
+MODES = ("reverse", "forward")
+
+
+class GaitProblem(eqx.Module):
+    """Simulates a gait: `problem.simulate(gait) -> Trajectory`.
+
+    **Fields:**
+    - `system`: an `AbstractSystem` (a `SnakeboardParams` is wrapped in `Snakeboard`);
+      its parameter leaves are differentiable;
+    - `q0`, `qdot0` (N,) or (n,): initial state (for a prescribed shape the shape
+      coordinates are overwritten by the gait at t0);
+    - `t1` [s], `ts` (T,): horizon and output times (default 65 evenly spaced);
+    - `model`: "nonholonomic" (Lagrange–d'Alembert (1.47)) or "extended" (L₁ (2.8));
+    - `inputs`: "shape" (the gait is a `PrescribedShape` of ψ, φ) or "torque" (the gait
+      is read as torques on ψ, φ [N·m], `Torque`);
+    - `rtol`, `atol`, `max_steps`: integration settings (`max_steps` bounds the
+      checkpointed adjoint's memory);
+    - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
+      "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
+      parameters).
+
+    **Raises:** `ValueError` for an unknown model, input kind or mode.
+    """
+
+    system: AbstractSystem
+    q0: Float[Array, " N"]
+    qdot0: Float[Array, " N"]
+    t1: Float[Array, ""]
+    ts: Float[Array, " T"]
+    model: str = eqx.field(static=True)
+    inputs: str = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    mode: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        system,
+        q0,
+        qdot0,
+        *,
+        t1,
+        ts=None,
+        model: str = "nonholonomic",
+        inputs: str = "shape",
+        rtol: float = 1e-8,
+        atol: float = 1e-8,
+        max_steps: int = 4096,
+        mode: str = "reverse",
+    ):
+        if model not in ("extended", "nonholonomic"):
+            raise ValueError(f"model must be 'extended' or 'nonholonomic', got {model!r}")
+        if inputs not in INPUT_KINDS:
+            raise ValueError(f"inputs must be one of {INPUT_KINDS}, got {inputs!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if model == "extended" and inputs == "shape":
+            raise ValueError(
+                "a prescribed shape needs model='nonholonomic' (the extended model takes torques)"
+            )
+        self.system = Snakeboard(system) if isinstance(system, SnakeboardParams) else system
+        f = jnp.result_type(float)
+        self.q0 = jnp.asarray(q0, f)
+        self.qdot0 = jnp.asarray(qdot0, f)
+        self.t1 = jnp.asarray(t1, f)
+        self.ts = jnp.linspace(0.0, self.t1, 65) if ts is None else jnp.asarray(ts, f)
+        self.model = model
+        self.inputs = inputs
+        self.rtol = float(rtol)
+        self.atol = float(atol)
+        self.max_steps = int(max_steps)
+        self.mode = mode
+
+    def input_of(self, gait: AbstractSignal):
+        """The simulation input for a gait signal."""
+        return PrescribedShape(gait) if self.inputs == "shape" else Torque(gait)
+
+    def simulate(self, gait: AbstractSignal, **overrides) -> Trajectory:
+        """The trajectory driven by `gait`; `overrides` (e.g. `system=`, `q0=`) replace fields."""
+        system = overrides.pop("system", self.system)
+        q0 = overrides.pop("q0", self.q0)
+        qdot0 = overrides.pop("qdot0", self.qdot0)
+        if overrides:
+            raise ValueError(f"unknown overrides {sorted(overrides)}; use system, q0 or qdot0")
+        adjoint = diffrax.ForwardMode() if self.mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
+        return simulate(
+            system,
+            q0,
+            qdot0,
+            t1=self.t1,
+            ts=self.ts,
+            model=self.model,
+            inputs=self.input_of(gait),
+            rtol=self.rtol,
+            atol=self.atol,
+            max_steps=self.max_steps,
+            adjoint=adjoint,
+        )

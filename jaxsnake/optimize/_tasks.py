@@ -1,0 +1,207 @@
+"""The two reference gait-optimisation tasks, "drive" and "park", on the gait-study board.
+
+Both use the nonholonomic snakeboard `SnakeboardParams.gait_study()` (m = 1, r = 1,
+J₀ = 0.3, J₁ = 0.05, J = 0.6) with a prescribed shape, starting at rest at the origin
+with heading 0, over T = 4π.
+
+- **drive**: ψ = a_ψ sin t, φ = a_φ sin(t + δ); maximise x(T) subject to |a_ψ| ≤ 1.5,
+  |a_φ| ≤ 1.0 (Adam with projection onto the box).
+- **park**: Fourier gait, K = 3 harmonics, ω = 0.5; reach (x, y, θ) = (0, 0.25, 0) at T
+  with the least ∫(ψ̇² + φ̇²) dt (method of multipliers around L-BFGS).
+"""
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jaxtyping import Array, Float
+
+from ..inputs import FourierGait, SinusoidalGait
+from ..systems import SnakeboardParams
+from ._bounds import Box
+from ._objectives import Displacement, ShapeEffort, TargetPose
+from ._optimize import OptimizationResult, optimize_gait, optimize_gait_constrained
+from ._problem import GaitProblem
+
+HORIZON = 4 * np.pi
+DRIVE_BOUNDS = ((-1.5, -1.0), (1.5, 1.0))
+PARK_TARGET = (0.0, 0.25, 0.0)
+PARK_TOLERANCE = 1e-3
+PARK_OMEGA = 0.5
+PARK_HARMONICS = 3
+
+
+@functools.cache
+def adam(learning_rate: float):
+    """`optax.adam`, one object per learning rate (so the jit-compiled step is reused)."""
+    return optax.adam(learning_rate)
+
+
+@functools.cache
+def lbfgs():
+    """`optax.lbfgs()`, one object (so the jit-compiled step is reused)."""
+    return optax.lbfgs()
+
+
+def task_problem(
+    num_outputs: int = 65, rtol: float = 1e-8, params: SnakeboardParams | None = None
+) -> GaitProblem:
+    """The board of both tasks at rest at the origin, heading 0, t ∈ [0, 4π], prescribed shape."""
+    params = SnakeboardParams.gait_study() if params is None else params
+    ts = jnp.linspace(0.0, HORIZON, num_outputs)
+    return GaitProblem(params, jnp.zeros(5), jnp.zeros(5), t1=HORIZON, ts=ts, rtol=rtol, atol=rtol)
+
+
+# --- drive ---
+
+
+def drive_gait(a_psi, a_phi, delta) -> SinusoidalGait:
+    """ψ = a_ψ sin t, φ = a_φ sin(t + δ)."""
+    return SinusoidalGait(
+        jnp.stack([jnp.asarray(a_psi, float), jnp.asarray(a_phi, float)]),
+        jnp.ones(2),
+        jnp.stack([jnp.zeros(()), jnp.asarray(delta, float)]),
+    )
+
+
+def drive_initial_gait() -> SinusoidalGait:
+    """The start of the drive search: the `SinusoidalGait.drive()` preset (a_ψ = 1,
+    a_φ = 0.5, δ = π/2), which drives the board backwards (x(4π) ≈ −0.44)."""
+    return drive_gait(1.0, 0.5, np.pi / 2)
+
+
+def drive_trainable() -> SinusoidalGait:
+    """Only a_ψ, a_φ and δ are free (ω = 1 and the ψ phase 0 are fixed)."""
+    return SinusoidalGait([1.0, 1.0], [0.0, 0.0], [0.0, 1.0])
+
+
+def drive_bounds(method: str = "project") -> Box:
+    return Box.around(drive_initial_gait(), {"amplitude": DRIVE_BOUNDS}, method=method)
+
+
+def drive_objective():
+    """−x(T): minimised, it maximises the distance driven along +x."""
+    return -Displacement((1.0, 0.0))
+
+
+def solve_drive(
+    problem: GaitProblem | None = None,
+    *,
+    max_iters: int = 150,
+    learning_rate: float = 0.05,
+    gait=None,
+    progress: bool = True,
+) -> OptimizationResult:
+    """The drive task by Adam with projection onto the amplitude box."""
+    problem = task_problem() if problem is None else problem
+    return optimize_gait(
+        problem,
+        drive_objective(),
+        drive_initial_gait() if gait is None else gait,
+        adam(learning_rate),
+        bounds=drive_bounds("project"),
+        trainable=drive_trainable(),
+        max_iters=max_iters,
+        progress=progress,
+        desc="drive",
+    )
+
+
+class GridSearch(eqx.Module):
+    """Result of `drive_grid_search`: `best` (a_ψ, a_φ, δ), its `value` x(T), the grid
+    `values` of shape (n_psi, n_phi, n_delta) and `num_simulations`."""
+
+    best: Float[Array, "3"]
+    value: Float[Array, ""]
+    values: Float[Array, "a b c"]
+    axes: tuple
+    num_simulations: int = eqx.field(static=True)
+
+
+def drive_grid_search(
+    problem: GaitProblem | None = None, n_psi: int = 31, n_phi: int = 21, n_delta: int = 36, chunk: int = 4096
+) -> GridSearch:
+    """x(T) on a dense grid over the box |a_ψ| ≤ 1.5, |a_φ| ≤ 1 (bounds included) and
+    δ ∈ [−π, π) (vmapped simulations in chunks): the gradient-free reference."""
+    problem = task_problem() if problem is None else problem
+    (lo_psi, lo_phi), (hi_psi, hi_phi) = DRIVE_BOUNDS
+    axes = (
+        np.linspace(lo_psi, hi_psi, n_psi),
+        np.linspace(lo_phi, hi_phi, n_phi),
+        np.linspace(-np.pi, np.pi, n_delta, endpoint=False),
+    )
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    values = []
+    for start in range(0, grid.shape[0], chunk):
+        block = grid[start : start + chunk]
+        pad = chunk - block.shape[0] if grid.shape[0] > chunk else 0
+        block = np.concatenate([block, np.repeat(block[-1:], pad, 0)]) if pad else block
+        values.append(np.asarray(_drive_x(problem, jnp.asarray(block)))[: chunk - pad])
+    values = np.concatenate(values)
+    i = int(np.argmax(values))
+    return GridSearch(
+        best=jnp.asarray(grid[i]),
+        value=jnp.asarray(values[i]),
+        values=jnp.asarray(values.reshape(n_psi, n_phi, n_delta)),
+        axes=tuple(jnp.asarray(a) for a in axes),
+        num_simulations=int(grid.shape[0]),
+    )
+
+
+@eqx.filter_jit
+def _drive_x(problem, params):
+    return jax.vmap(lambda a: problem.simulate(drive_gait(a[0], a[1], a[2])).q_final[0])(params)
+
+
+# --- park ---
+
+
+def park_initial_gait(a_psi: float = 1.0, a_phi: float = -0.5) -> FourierGait:
+    """The start of the park search: the 3 : 2 parking pattern in the Fourier basis,
+    ψ = a_ψ sin 3ωt, φ = a_φ sin 2ωt with ω = 0.5 (the `SinusoidalGait.park` preset)."""
+    sin = jnp.zeros((2, PARK_HARMONICS)).at[0, 2].set(a_psi).at[1, 1].set(a_phi)
+    return FourierGait(PARK_OMEGA, jnp.zeros((2, PARK_HARMONICS)), sin)
+
+
+def park_trainable() -> FourierGait:
+    """All Fourier coefficients free, ω = 0.5 fixed."""
+    ones = jnp.ones((2, PARK_HARMONICS))
+    return FourierGait(0.0, ones, ones)
+
+
+def park_cost():
+    return ShapeEffort()
+
+
+def park_constraint():
+    return TargetPose(PARK_TARGET)
+
+
+def solve_park(
+    problem: GaitProblem | None = None,
+    *,
+    max_iters: int = 100,
+    max_outer: int = 8,
+    tol: float = 1e-4,
+    gait=None,
+    progress: bool = True,
+) -> tuple[OptimizationResult, Float[Array, "3"]]:
+    """The park task by the method of multipliers around L-BFGS; returns the result and
+    the final residual (x, y, θ)(T) − target."""
+    problem = task_problem() if problem is None else problem
+    return optimize_gait_constrained(
+        problem,
+        park_cost(),
+        park_constraint(),
+        park_initial_gait() if gait is None else gait,
+        lbfgs(),
+        tol=tol,
+        penalty=100.0,
+        max_outer=max_outer,
+        max_iters=max_iters,
+        trainable=park_trainable(),
+        progress=progress,
+    )

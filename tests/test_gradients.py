@@ -1,0 +1,211 @@
+"""Gradients through trajectories (reverse and forward mode) against central finite differences.
+
+Oracle throughout: central differences (f(x + h e) − f(x − h e)) / 2h of the same scalar
+loss, evaluated by forward simulation at tight tolerances (rtol = atol = 1e-12, so the
+difference quotient's noise ~1e-12/h stays far below the 1e-5 tolerance).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+
+import jaxsnake as js
+from jaxsnake.optimize import (
+    Displacement,
+    EarlyStopPenalty,
+    GaitProblem,
+    NetRotation,
+    ShapeEffort,
+    TargetPose,
+    TorqueEffort,
+)
+
+TOL = 1e-12
+H = 1e-4
+NUM_OUTPUTS = 17
+
+
+def _objective(torques: bool):
+    effort = TorqueEffort() if torques else ShapeEffort()
+    return (
+        -Displacement((1.0, 0.3))
+        + 0.7 * NetRotation()
+        + TargetPose([0.1, -0.1, 0.2], weights=[1.0, 2.0, 0.5])
+        + 0.05 * effort
+        + EarlyStopPenalty()
+    )
+
+
+def _loss(problem, objective, x):
+    gait, params, q0, qdot0 = x
+    traj = problem.simulate(gait, system=js.Snakeboard(params), q0=q0, qdot0=qdot0)
+    return objective(traj), traj
+
+
+@eqx.filter_jit
+def _evaluate(problem, objective, x):
+    """((loss, trajectory), gradient): one compilation per case serves every check."""
+    return jax.value_and_grad(lambda x_: _loss(problem, objective, x_), has_aux=True)(x)
+
+
+def _value(problem, objective):
+    return lambda x: _evaluate(problem, objective, x)[0][0]
+
+
+def central_differences(f, x, h=H):
+    """∂f/∂x by central differences on the flattened PyTree x (relative step h·max(1, |xᵢ|))."""
+    flat, unravel = ravel_pytree(x)
+    grad = np.zeros(flat.shape[0])
+    for i in range(flat.shape[0]):
+        step = h * max(1.0, abs(float(flat[i])))
+        e = jnp.zeros_like(flat).at[i].set(step)
+        grad[i] = (float(f(unravel(flat + e))) - float(f(unravel(flat - e)))) / (2 * step)
+    return grad
+
+
+def _assert_close(ad, fd, tol=1e-5):
+    ad, fd = np.asarray(ad), np.asarray(fd)
+    err = np.linalg.norm(ad - fd) / np.linalg.norm(fd)
+    assert err <= tol, f"relative error {err:.3g}\nAD {ad}\nFD {fd}"
+    # elementwise, relative to the gradient's size
+    np.testing.assert_allclose(ad, fd, rtol=tol, atol=tol * np.linalg.norm(fd))
+
+
+def _nonholonomic_shape_case():
+    params = js.SnakeboardParams.gait_study()
+    problem = GaitProblem(
+        params, jnp.zeros(5), jnp.zeros(5), t1=2.0, ts=jnp.linspace(0, 2.0, NUM_OUTPUTS), rtol=TOL, atol=TOL
+    )
+    gait = js.SinusoidalGait([1.2, 0.6], [1.1, 0.9], [0.2, 0.7])
+    q0 = jnp.array([0.3, -0.2, 0.4, 0.0, 0.0])
+    return problem, gait, params, q0, jnp.zeros(5)
+
+
+def _nonholonomic_torque_case(t1=1.5):
+    params = js.SnakeboardParams.gait_study()
+    ts = jnp.linspace(0, t1, NUM_OUTPUTS)
+    q0 = jnp.array([0.1, 0.2, 0.3, 0.1, 0.2])
+    # max_steps bounds the checkpointed adjoint's memory; 1.5 s needs far fewer steps.
+    problem = GaitProblem(
+        params, q0, jnp.zeros(5), t1=t1, ts=ts, inputs="torque", rtol=TOL, atol=TOL, max_steps=256
+    )
+    gait = js.SinusoidalGait([0.4, 0.1], [2.0, 1.5], [0.3, 0.6])
+    return problem, gait, params, q0, jnp.zeros(5)
+
+
+def _extended_torque_case():
+    params = js.SnakeboardParams.thesis()
+    q0, qdot0, _ = js.initial_state_from_momenta(params)
+    problem = GaitProblem(
+        params,
+        q0,
+        qdot0,
+        t1=1.0,
+        ts=jnp.linspace(0, 1.0, NUM_OUTPUTS),
+        model="extended",
+        inputs="torque",
+        rtol=TOL,
+        atol=TOL,
+    )
+    gait = js.SinusoidalGait([0.5, 0.2], [1.3, 0.8], [0.1, 0.4])
+    return problem, gait, params, q0, qdot0
+
+
+CASES = {
+    "nonholonomic-shape": (_nonholonomic_shape_case, False),
+    "nonholonomic-torque": (_nonholonomic_torque_case, True),
+    "extended-torque": (_extended_torque_case, True),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_reverse_mode_matches_finite_differences(name):
+    """Reverse-mode gradient (checkpointed adjoint) of a composite objective with respect to
+    the gait parameters, the physical parameters (SnakeboardParams leaves) and the initial
+    state, all at once. Oracle: central finite differences, relative error ≤ 1e-5."""
+    make, torques = CASES[name]
+    problem, gait, params, q0, qdot0 = make()
+    objective = _objective(torques)
+    x = (gait, params, q0, qdot0)
+    (value, traj), grad = _evaluate(problem, objective, x)
+    assert np.isfinite(float(value)) and traj.status_name == "success"
+    fd = central_differences(_value(problem, objective), x)
+    ad, _ = ravel_pytree(grad)
+    # The loss is invariant under none of these: every block must carry signal.
+    assert np.linalg.norm(fd) > 1e-2
+    _assert_close(ad, fd)
+
+
+def test_forward_mode_matches_finite_differences():
+    """Forward mode (`jax.jacfwd` through `diffrax.ForwardMode`), the cheaper route for few
+    parameters, on the gait's six parameters of the nonholonomic shape case. Oracle:
+    central finite differences, relative error ≤ 1e-5."""
+    problem, gait, _, _, _ = _nonholonomic_shape_case()
+    forward = GaitProblem(
+        problem.system,
+        problem.q0,
+        problem.qdot0,
+        t1=problem.t1,
+        ts=problem.ts,
+        rtol=TOL,
+        atol=TOL,
+        mode="forward",
+    )
+    objective = _objective(False)
+    flat, unravel = ravel_pytree(gait)
+
+    @jax.jit
+    def loss(v):
+        return objective(forward.simulate(unravel(v)))
+
+    jac = jax.jit(jax.jacfwd(loss))(flat)
+    fd = central_differences(lambda g: loss(ravel_pytree(g)[0]), gait)
+    _assert_close(jac, fd)
+
+
+def test_singular_stop_gives_finite_masked_loss_and_gradient():
+    """A prescribed wheel angle φ = 2 sin(0.9 t + 0.7) crosses the rank-loss set φ = π/2, so
+    the trajectory stops early (status constraint_rank_loss) with NaN rows. The loss reads
+    only q_final, valid rows and t_stop: finite, with finite gradients. Oracles: the stop
+    time against the closed-form crossing (2 sin(0.9 t + 0.7) = π/2 ⇒ t = (asin(π/4) − 0.7)/0.9;
+    the stop comes up to ~1e-4 s early, where the doubly vanishing det K meets its margin),
+    and the early-stop penalty (t1 − t_stop)/t1 against it."""
+    problem, _, params, q0, qdot0 = _nonholonomic_shape_case()
+    gait = js.SinusoidalGait([1.2, 2.0], [1.1, 0.9], [0.2, 0.7])
+    objective = _objective(False)
+    x = (gait, params, q0, qdot0)
+    (value, traj), grad = _evaluate(problem, objective, x)
+    assert traj.status_name == "constraint_rank_loss"
+    assert np.isnan(np.asarray(traj.q)).any()
+    t_cross = (np.arcsin(np.pi / 4) - 0.7) / 0.9
+    assert 0.0 <= t_cross - float(traj.t_stop) < 1e-4
+    flat, _ = ravel_pytree(grad)
+    assert np.isfinite(float(value)) and np.all(np.isfinite(np.asarray(flat)))
+    np.testing.assert_allclose(float(EarlyStopPenalty()(traj)), (2.0 - t_cross) / 2.0, atol=1e-4)
+
+
+def test_step_limit_gives_finite_masked_loss_and_gradient():
+    """Over t1 = 40 s, small torques at 5 rad/s, the torque case runs out of its 256 steps
+    (status max_steps_reached, NaN rows); the loss and its gradient stay finite. Oracles:
+    the early-stop penalty
+    equals (t1 − t_stop)/t1, and the state at the stop equals a complete integration of the
+    same gait to t_stop (agreement to 1e-7)."""
+    problem, _, params, q0, qdot0 = _nonholonomic_torque_case(t1=40.0)
+    # small fast torques: the wheels stay far from φ = ±π/2, only the step budget ends it
+    gait = js.SinusoidalGait([0.05, 0.02], [5.0, 5.0], [0.0, 0.3])
+    objective = _objective(True)
+    (value, traj), grad = _evaluate(problem, objective, (gait, params, q0, qdot0))
+    assert traj.status_name == "max_steps_reached"
+    assert np.isnan(np.asarray(traj.q)).any() and not np.isnan(np.asarray(traj.q_final)).any()
+    flat, _ = ravel_pytree(grad)
+    assert np.isfinite(float(value)) and np.all(np.isfinite(np.asarray(flat)))
+    t_stop = float(traj.t_stop)
+    assert 0.0 < t_stop < 40.0
+    np.testing.assert_allclose(float(EarlyStopPenalty()(traj)), (40.0 - t_stop) / 40.0, rtol=1e-12)
+    reference, _ = _nonholonomic_torque_case(t1=t_stop)[0], None
+    (_, full), _ = _evaluate(reference, objective, (gait, params, q0, qdot0))
+    assert full.status_name == "success"
+    np.testing.assert_allclose(np.asarray(traj.q_final), np.asarray(full.q_final), atol=1e-7)
