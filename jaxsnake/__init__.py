@@ -50,3 +50,13 @@ from .inputs import signal_derivatives as signal_derivatives
 
 # --- batch simulation, sharding, optimisation (issue 4) ---
 from ._batch import simulate_batch as simulate_batch
+
+# isort: split
+from . import optimize as optimize
+from .optimize import Box as Box
+from .optimize import GaitProblem as GaitProblem
+from .optimize import History as History
+from .optimize import OptimizationResult as OptimizationResult
+from .optimize import load_result as load_result
+from .optimize import optimize_gait as optimize_gait
+from .optimize import optimize_gait_constrained as optimize_gait_constrained

@@ -24,3 +24,14 @@ from ._optimize import OptimizationResult as OptimizationResult
 from ._optimize import optimize_gait as optimize_gait
 from ._optimize import optimize_gait_constrained as optimize_gait_constrained
 from ._problem import GaitProblem as GaitProblem
+from ._results import gait_from_dict as gait_from_dict
+from ._results import gait_to_dict as gait_to_dict
+from ._results import load_result as load_result
+from ._results import save_result as save_result
+from ._tasks import GridSearch as GridSearch
+from ._tasks import drive_grid_search as drive_grid_search
+from ._tasks import drive_initial_gait as drive_initial_gait
+from ._tasks import park_initial_gait as park_initial_gait
+from ._tasks import solve_drive as solve_drive
+from ._tasks import solve_park as solve_park
+from ._tasks import task_problem as task_problem

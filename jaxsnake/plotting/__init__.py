@@ -17,3 +17,5 @@ from ._board import draw_board as draw_board
 from ._board import plot_path as plot_path
 
 # --- optimisation plots ---
+from ._optimization import plot_before_after as plot_before_after
+from ._optimization import plot_loss_curve as plot_loss_curve
