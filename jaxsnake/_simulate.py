@@ -256,7 +256,9 @@ def _singularity_event(N: int, signs, linear_solver: str = "lu"):
     def condition(t, y, args, **kwargs):
         return jnp.minimum(*_singularity_margins(args[0], y, N, signs, linear_solver))
 
-    return diffrax.Event(condition, root_finder=optx.Bisection(rtol=1e-12, atol=1e-12))
+    # flip=True: the margin always decreases through its root. (The default "detect"
+    # checks the bracket, which under vmap fails for the elements without an event.)
+    return diffrax.Event(condition, root_finder=optx.Bisection(rtol=1e-12, atol=1e-12, flip=True))
 
 
 def _status(sol, rank_margin, matrix_margin):
