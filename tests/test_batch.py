@@ -27,21 +27,23 @@ def _assert_same(batched, single, i):
 def thesis_states():
     params = js.SnakeboardParams.thesis()
     states = jax.jit(jax.vmap(lambda a, b: js.initial_state_from_momenta(params, phi=a, phidot=b)[:2]))
-    q0, qdot0 = states(jnp.array([0.2, -0.3, 0.35]), jnp.array([0.0, 0.15, -0.2]))
+    # the last one runs into φ = π/3 (from above), where (2.27) is singular, and stops
+    q0, qdot0 = states(jnp.array([0.2, -0.3, 0.35, 1.1]), jnp.array([0.0, 0.15, -0.2, -1.0]))
     return params, q0, qdot0
 
 
 def test_batch_over_states_parameters_and_gait_equals_single_runs_across_chunks(thesis_states):
     """Oracle: `simulate` element by element. The extended model with sinusoidal
     torques, batched at once over initial states, board parameters (m, r) and gait
-    parameters, integrated in chunks of two (the last one padded) in the order of
-    `cost_hint="speed"`: every leaf of every element agrees to 1e-12."""
+    parameters, integrated in chunks of three (the last one padded) in the order of a
+    `cost_hint`: every leaf of every element agrees to 1e-12, also for the
+    element that stops at the singular set φ = π/3 while the others run on."""
     _, q0, qdot0 = thesis_states
-    ms, rs = jnp.array([3.0, 2.5, 3.5]), jnp.array([0.5, 0.55, 0.45])
-    params = js.SnakeboardParams(m=ms, r=rs, J0=jnp.ones(3), J1=jnp.ones(3))
-    amplitude = jnp.array([[0.2, 0.1], [0.1, 0.3], [0.3, 0.2]])
-    omega = jnp.array([[1.0, 1.0], [2.0, 1.0], [1.0, 1.5]])
-    phase = jnp.array([[0.0, 1.5], [0.0, 0.0], [0.3, 1.0]])
+    ms, rs = jnp.array([3.0, 2.5, 3.5, 3.0]), jnp.array([0.5, 0.55, 0.45, 0.5])
+    params = js.SnakeboardParams(m=ms, r=rs, J0=jnp.ones(4), J1=jnp.ones(4))
+    amplitude = jnp.array([[0.2, 0.1], [0.1, 0.3], [0.3, 0.2], [0.0, 0.0]])
+    omega = jnp.array([[1.0, 1.0], [2.0, 1.0], [1.0, 1.5], [1.0, 1.0]])
+    phase = jnp.array([[0.0, 1.5], [0.0, 0.0], [0.3, 1.0], [0.0, 0.0]])
     inputs = js.Torque(js.SinusoidalGait(amplitude, omega, phase))
     batch = js.simulate_batch(
         params,
@@ -49,18 +51,20 @@ def test_batch_over_states_parameters_and_gait_equals_single_runs_across_chunks(
         qdot0,
         inputs=inputs,
         batch=("system", "q0", "qdot0", "inputs"),
-        chunk_size=2,
-        cost_hint="speed",
+        chunk_size=3,
+        cost_hint=np.array([1.0, 2.0, 3.0, 0.0]),  # the stopping element first, with two others
         progress=False,
         **KW,
     )
-    assert batch.q.shape == (3, TS.shape[0], 7)
-    assert batch.ts.shape == (3, TS.shape[0])
-    for i in range(3):
+    assert batch.q.shape == (4, TS.shape[0], 7)
+    assert batch.ts.shape == (4, TS.shape[0])
+    np.testing.assert_array_equal(np.asarray(batch.status), [0, 0, 0, 1])
+    assert float(batch.t_stop[3]) < 1.0
+    assert abs(float(batch.q_final[3, 4]) - np.pi / 3) < 1e-3
+    for i in range(4):
         p_i = js.SnakeboardParams(m=ms[i], r=rs[i], J0=1.0, J1=1.0)
         u_i = js.Torque(js.SinusoidalGait(amplitude[i], omega[i], phase[i]))
         single = js.simulate(p_i, q0[i], qdot0[i], inputs=u_i, **KW)
-        assert int(single.status) == 0
         _assert_same(batch, single, i)
 
 
@@ -96,6 +100,7 @@ def test_mixed_batch_over_parameters_and_gait_parameters_equals_single_runs():
 def test_batch_rejects_inconsistent_input(thesis_states):
     """Oracle: the documented ValueErrors (no integration runs)."""
     params, q0, qdot0 = thesis_states
+    q0, qdot0 = q0[:3], qdot0[:3]
     with pytest.raises(ValueError, match="disagree on the batch size"):
         js.simulate_batch(params, q0, qdot0[:2], progress=False, **KW)
     with pytest.raises(ValueError, match="batch names arguments"):
