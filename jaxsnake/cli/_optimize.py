@@ -110,7 +110,7 @@ def run(args) -> int:
             start,
             optax_opt,
             tol=args.tol,
-            penalty=1e4,
+            penalty=opt._tasks.PARK_PENALTY,
             max_outer=args.outer,
             max_iters=args.iters or 100,
             trainable=opt._tasks.park_trainable(),

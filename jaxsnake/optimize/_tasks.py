@@ -32,6 +32,9 @@ PARK_TARGET = (0.0, 0.25, 0.0)
 PARK_TOLERANCE = 1e-3
 PARK_OMEGA = 0.5
 PARK_HARMONICS = 3
+# Initial penalty μ of the method of multipliers: large enough that the effort cannot
+# shrink the gait to the trivial stationary point s = 0 (where the pose cannot be moved).
+PARK_PENALTY = 1e4
 
 
 @functools.cache
@@ -199,7 +202,7 @@ def solve_park(
         park_initial_gait() if gait is None else gait,
         lbfgs(),
         tol=tol,
-        penalty=100.0,
+        penalty=PARK_PENALTY,
         max_outer=max_outer,
         max_iters=max_iters,
         trainable=park_trainable(),
