@@ -22,7 +22,9 @@ STOP_REASONS = ("max_iters", "gtol", "no_improvement", "non_finite", "constraint
 class History(eqx.Module):
     """One row per evaluated iterate: `loss` (n,), `grad_norm` (n,) (Euclidean norm of the
     gradient with respect to the optimiser's free variables), `params` (the gait at each
-    iterate, a gait whose leaves have a leading axis n), `evaluations` (n,) cumulative
+    iterate, a gait whose leaves have a leading axis n), `grad` (the gradient with respect
+    to the optimiser's variables, like `params`; for no bounds or projection these are the
+    gait parameters themselves), `evaluations` (n,) cumulative
     number of gradient evaluations (one simulation and its adjoint each; line-search
     trials included)."""
 
@@ -30,6 +32,7 @@ class History(eqx.Module):
     grad_norm: Float[Array, " n"]
     params: PyTree
     evaluations: Int[Array, " n"]
+    grad: PyTree = None
 
     def __len__(self):
         return int(self.loss.shape[0])
@@ -43,6 +46,7 @@ class History(eqx.Module):
             grad_norm=jnp.concatenate([h.grad_norm for h in histories]),
             params=jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *[h.params for h in histories]),
             evaluations=jnp.concatenate([h.evaluations + o for h, o in zip(histories, offsets, strict=True)]),
+            grad=jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *[h.grad for h in histories]),
         )
 
 
@@ -104,12 +108,13 @@ def _step(z, opt_state, loss: GaitLoss, optimizer):
     if loss.bounds is not None:
         z_new = loss.bounds.after_update(z_new)
     steps = otu.tree_get(opt_state, "num_linesearch_steps", default=jnp.ones((), jnp.int32))
+    raw_grad = grad
     if loss.bounds is not None and loss.bounds.method == "project":
         # Projected gradient z − P(z − g): zero at a constrained stationary point.
         grad = jax.tree_util.tree_map(
             jnp.subtract, z, loss.bounds.project(jax.tree_util.tree_map(jnp.subtract, z, grad))
         )
-    return value, otu.tree_norm(grad), z_new, opt_state, steps
+    return value, otu.tree_norm(grad), z_new, opt_state, steps, raw_grad
 
 
 def optimize_gait(
@@ -177,12 +182,12 @@ def optimize_gait(
     z = raw0
     opt_state = optimizer.init(z)
 
-    losses, norms, params, evals = [], [], [], []
+    losses, norms, params, evals, grads = [], [], [], [], []
     count = 0
     best, since_best, reason = math.inf, 0, "max_iters"
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False)
     for it in range(max_iters + 1):
-        value, gnorm, z_new, new_state, steps = _step(z, opt_state, loss, optimizer)
+        value, gnorm, z_new, new_state, steps, grad = _step(z, opt_state, loss, optimizer)
         value, gnorm = float(value), float(gnorm)
         # value_and_grad_from_state reuses the line search's last evaluation after step 0.
         count += 1 if (it == 0 or not _uses_linesearch(opt_state)) else 0
@@ -190,6 +195,7 @@ def optimize_gait(
         losses.append(value)
         norms.append(gnorm)
         params.append(loss.gait(z))
+        grads.append(grad)
         evals.append(count)
         if it == 0 and not math.isfinite(value):
             bar.close()
@@ -219,6 +225,7 @@ def optimize_gait(
         grad_norm=jnp.asarray(norms),
         params=jax.tree_util.tree_map(lambda *x: jnp.stack(x), *params),
         evaluations=jnp.asarray(evals),
+        grad=jax.tree_util.tree_map(lambda *x: jnp.stack(x), *grads),
     )
     finite = np.where(np.isfinite(losses), losses, np.inf)
     i = int(np.argmin(finite))
