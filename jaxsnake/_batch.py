@@ -32,9 +32,13 @@ from .systems import num_constraints, num_coordinates
 BATCHABLE = ("system", "q0", "qdot0", "p0", "inputs")
 """The arguments of `simulate_batch` that can carry a batch axis."""
 
-DEFAULT_CHUNK_SIZE = 1024
+DEFAULT_CHUNK_SIZE = 256
 """Trajectories per chunk when `chunk_size` is not given (rounded up to a multiple of
 the number of devices)."""
+
+TAIL_RATIO = 100.0
+"""With a `cost_hint`, elements whose hint exceeds this multiple of the median run one
+per device instead of holding up a whole chunk."""
 
 _AXIS = "batch"
 _NOT_ALLOWED = ("progress_meter", "system", "q0", "qdot0", "p0", "inputs")
@@ -160,9 +164,9 @@ def _make_mesh(devices) -> Mesh:
     return Mesh(np.asarray(devices), (_AXIS,))
 
 
-def _slice_pad(x, start: int, size: int):
-    """Rows start:start+size of x (host NumPy), padded by repeating the last row."""
-    part = x[start : start + size]
+def _slice_pad(part, size: int):
+    """`part` (host NumPy, at most `size` rows) padded to `size` rows by repeating its
+    last row."""
     if part.shape[0] < size:
         part = np.concatenate([part, np.repeat(part[-1:], size - part.shape[0], axis=0)])
     return part
@@ -256,9 +260,11 @@ def simulate_batch(
       `jax.config.update("jax_num_cpu_devices", K)` before JAX starts makes K devices).
     - `cost_hint`: `None`, an array (B,) of estimated costs (e.g. expected step counts),
       or `"speed"` (the largest |q̇₀| (or |p₀|) of each element). The batch is then
-      integrated in the order of the hint, so each chunk (and each device's part of it)
-      holds elements of similar cost and waits less for its slowest one; results come
-      back in the original order, unchanged.
+      integrated in decreasing order of the hint, so each chunk (and each device's part
+      of it) holds elements of similar cost and waits less for its slowest one; the
+      elements whose hint exceeds `TAIL_RATIO` (100) times the median run one per
+      device, in chunks of their own (a second compilation). Results come back in the
+      original order, unchanged.
     - `**simulate_kwargs`: everything else `simulate` takes (`t1`, `t0`, `ts`, `model`,
       `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`, `adjoint`,
       `max_steps`, `stop_at_singularity`, `stabilization`, `linear_solver`), shared by
@@ -305,7 +311,9 @@ def simulate_batch(
     r_sharding = NamedSharding(mesh, P())
     arrays, static = eqx.partition(args, eqx.is_array)
     host = jax.tree.map(np.asarray, {n: arrays[n] for n in names})
-    order = _order(cost_hint, args, B)
+    order, n_tail = _order(cost_hint, args, B, chunk, ndev)
+    # (start, stop, chunk size): the costliest elements one per device, the rest in chunks.
+    segments = [(0, n_tail, ndev), (n_tail, B, chunk)] if n_tail else [(0, B, chunk)]
     if order is not None:
         host = jax.tree.map(lambda x: x[order], host)
     shared = {
@@ -314,32 +322,40 @@ def simulate_batch(
         if n not in names
     }
 
-    def chunk_args(start):
-        part = jax.tree.map(lambda x: _to_global(_slice_pad(x, start, chunk), b_sharding), host)
+    def chunk_args(start, stop, size):
+        part = jax.tree.map(lambda x: _to_global(_slice_pad(x[start:stop], size), b_sharding), host)
         return {n: eqx.combine(part[n], static[n]) for n in names}
 
     from tqdm.auto import tqdm
 
     pieces = []
     with tqdm(total=B, desc="simulate_batch", unit="traj", disable=not progress) as bar:
-        for start in range(0, B, chunk):
-            out = _run_chunk(chunk_args(start), shared, kwargs, mesh)
-            arrays, template = eqx.partition(out, eqx.is_array)
-            pieces.append(jax.tree.map(_to_host, arrays))
-            bar.update(min(chunk, B - start))
+        for first, last, size in segments:
+            for start in range(first, last, size):
+                stop = min(start + size, last)
+                out = _run_chunk(chunk_args(start, stop, size), shared, kwargs, mesh)
+                arrays, template = eqx.partition(out, eqx.is_array)
+                pieces.append(jax.tree.map(lambda x: _to_host(x)[: stop - start], arrays))
+                bar.update(stop - start)
     inverse = None if order is None else np.argsort(order)
 
     def gather(*xs):
-        x = np.concatenate(xs)[:B]
+        x = np.concatenate(xs)
         return jnp.asarray(x if inverse is None else x[inverse])
 
     return eqx.combine(jax.tree.map(gather, *pieces), template)
 
 
-def _order(cost_hint, args: dict, B: int):
-    """The permutation that sorts the batch by `cost_hint` (stable), or `None`."""
+def _order(cost_hint, args: dict, B: int, chunk: int, ndev: int):
+    """(order, n_tail): the order in which to integrate the batch (or `None`) and how
+    many of its first elements form the tail.
+
+    By decreasing `cost_hint`; the tail — the elements whose hint exceeds
+    `TAIL_RATIO` × the median — runs one element per device (a `vmap` would make a
+    whole chunk wait for them); the rest in chunks, each full chunk dealt round-robin
+    to the devices so that every device's slice holds a similar mix of costs."""
     if cost_hint is None:
-        return None
+        return None, 0
     if isinstance(cost_hint, str):
         if cost_hint != "speed":
             raise ValueError(
@@ -348,9 +364,14 @@ def _order(cost_hint, args: dict, B: int):
         v = args["qdot0"] if args["qdot0"] is not None else args["p0"]
         v = np.asarray(v)
         if v.ndim != 2:
-            return None  # the velocities are shared: nothing to sort by
+            return None, 0  # the velocities are shared: nothing to sort by
         cost_hint = np.max(np.abs(v), axis=1)
     hint = np.asarray(cost_hint, dtype=float)
     if hint.shape != (B,) or not np.all(np.isfinite(hint)):
         raise ValueError(f"cost_hint must be a finite array of shape ({B},), got shape {hint.shape}")
-    return np.argsort(hint, kind="stable")
+    order = np.argsort(-hint, kind="stable")
+    n_tail = int(np.sum(hint > TAIL_RATIO * np.median(hint))) if chunk > ndev else 0
+    for start in range(n_tail, B - chunk + 1, chunk):
+        block = order[start : start + chunk]
+        order[start : start + chunk] = block.reshape(chunk // ndev, ndev).T.reshape(-1)
+    return order, n_tail

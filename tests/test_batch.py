@@ -35,8 +35,8 @@ def thesis_states():
 def test_batch_over_states_parameters_and_gait_equals_single_runs_across_chunks(thesis_states):
     """Oracle: `simulate` element by element. The extended model with sinusoidal
     torques, batched at once over initial states, board parameters (m, r) and gait
-    parameters, integrated in chunks of three (the last one padded) in the order of a
-    `cost_hint`: every leaf of every element agrees to 1e-12, also for the
+    parameters, in the order of a `cost_hint` (one element alone as the costly tail,
+    the others in a chunk of three): every leaf of every element agrees to 1e-12, also for the
     element that stops at the singular set φ = π/3 while the others run on."""
     _, q0, qdot0 = thesis_states
     ms, rs = jnp.array([3.0, 2.5, 3.5, 3.0]), jnp.array([0.5, 0.55, 0.45, 0.5])
@@ -52,7 +52,8 @@ def test_batch_over_states_parameters_and_gait_equals_single_runs_across_chunks(
         inputs=inputs,
         batch=("system", "q0", "qdot0", "inputs"),
         chunk_size=3,
-        cost_hint=np.array([1.0, 2.0, 3.0, 0.0]),  # the stopping element first, with two others
+        # element 2 (hint > 100 × median) runs alone; the stopping element 3 shares a chunk
+        cost_hint=np.array([3.0, 2.0, 1000.0, 4.0]),
         progress=False,
         **KW,
     )
