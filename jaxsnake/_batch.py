@@ -4,6 +4,20 @@ The batch runs as `vmap` of `simulate` inside `jax.shard_map` over a one-axis de
 `Mesh` ("batch"): each device integrates its own slice of a chunk with its own adaptive
 `while` loop (no cross-device synchronisation per step), and chunks run one after the
 other with a progress bar on the host in between.
+
+Several hosts: start one process per host (or per GPU), call
+`jax.distributed.initialize(...)` before anything else touches JAX, and make the same
+`simulate_batch` call with the same full batch in every process; `jax.devices()` is
+then the global device list, each process feeds the shards its devices own
+(`jax.make_array_from_callback`) and gets the whole result back
+(`multihost_utils.process_allgather`). For example, two hosts:
+
+    host0$ python run.py --coordinator host0:12345 --num-processes 2 --process-id 0
+    host1$ python run.py --coordinator host0:12345 --num-processes 2 --process-id 1
+
+with `jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)`
+at the top of run.py (under SLURM, `srun -N 2 python run.py` and a bare
+`jax.distributed.initialize()` find these values themselves).
 """
 
 import math
