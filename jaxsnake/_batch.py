@@ -276,9 +276,9 @@ def simulate_batch(
       or `"speed"` (the largest |q̇₀| (or |p₀|) of each element). The batch is then
       integrated in decreasing order of the hint, so each chunk (and each device's part
       of it) holds elements of similar cost and waits less for its slowest one; the
-      elements whose hint exceeds `TAIL_RATIO` (100) times the median run one per
-      device, in chunks of their own (a second compilation). Results come back in the
-      original order, unchanged.
+      elements whose hint exceeds `TAIL_RATIO` (100) times the median (at most half a
+      chunk) run together in a small chunk of their own (a second compilation).
+      Results come back in the original order, unchanged.
     - `**simulate_kwargs`: everything else `simulate` takes (`t1`, `t0`, `ts`, `model`,
       `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`, `adjoint`,
       `max_steps`, `stop_at_singularity`, `stabilization`, `linear_solver`), shared by
@@ -326,8 +326,10 @@ def simulate_batch(
     arrays, static = eqx.partition(args, eqx.is_array)
     host = jax.tree.map(np.asarray, {n: arrays[n] for n in names})
     order, n_tail = _order(cost_hint, args, B, chunk, ndev)
-    # (start, stop, chunk size): the costliest elements one per device, the rest in chunks.
-    segments = [(0, n_tail, ndev), (n_tail, B, chunk)] if n_tail else [(0, B, chunk)]
+    # (start, stop, chunk size): the costliest elements in one small chunk of their own
+    # (split over the devices), the rest in chunks.
+    tail_chunk = ndev * math.ceil(n_tail / ndev)
+    segments = [(0, n_tail, tail_chunk), (n_tail, B, chunk)] if n_tail else [(0, B, chunk)]
     if order is not None:
         host = jax.tree.map(lambda x: x[order], host)
     shared = {
@@ -365,9 +367,10 @@ def _order(cost_hint, args: dict, B: int, chunk: int, ndev: int):
     many of its first elements form the tail.
 
     By decreasing `cost_hint`; the tail — the elements whose hint exceeds
-    `TAIL_RATIO` × the median — runs one element per device (a `vmap` would make a
-    whole chunk wait for them); the rest in chunks, each full chunk dealt round-robin
-    to the devices so that every device's slice holds a similar mix of costs."""
+    `TAIL_RATIO` × the median, at most a chunk's worth — runs in a chunk of its own
+    (else a `vmap` would make a whole chunk wait for them); the rest in chunks. Every
+    full chunk, the tail's included, is dealt round-robin to the devices so that every
+    device's slice holds a similar mix of costs."""
     if cost_hint is None:
         return None, 0
     if isinstance(cost_hint, str):
@@ -384,8 +387,12 @@ def _order(cost_hint, args: dict, B: int, chunk: int, ndev: int):
     if hint.shape != (B,) or not np.all(np.isfinite(hint)):
         raise ValueError(f"cost_hint must be a finite array of shape ({B},), got shape {hint.shape}")
     order = np.argsort(-hint, kind="stable")
-    n_tail = int(np.sum(hint > TAIL_RATIO * np.median(hint))) if chunk > ndev else 0
-    for start in range(n_tail, B - chunk + 1, chunk):
-        block = order[start : start + chunk]
-        order[start : start + chunk] = block.reshape(chunk // ndev, ndev).T.reshape(-1)
+    n_tail = min(int(np.sum(hint > TAIL_RATIO * np.median(hint))), chunk // 2)
+    blocks = [(n_tail, B, chunk)]
+    if n_tail and n_tail % ndev == 0:
+        blocks.insert(0, (0, n_tail, n_tail))
+    for first, last, size in blocks:
+        for start in range(first, last - size + 1, size):
+            block = order[start : start + size]
+            order[start : start + size] = block.reshape(size // ndev, ndev).T.reshape(-1)
     return order, n_tail
