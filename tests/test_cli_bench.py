@@ -59,3 +59,10 @@ def test_bench_errors_are_one_line_and_exit_2(tmp_path, capsys):
 def test_the_repository_ships_the_batch_benchmark():
     """Oracle: the file layout (benchmarks/bench_batch.py is found by discovery)."""
     assert "batch" in discover(default_dir())
+
+
+def test_a_script_without_json_rows_is_shown_as_it_prints(tmp_path, capsys):
+    """Oracle: the script's own text comes through unchanged."""
+    (tmp_path / "bench_plain.py").write_text("print('forward 1.0 ms, gradient 3.0 ms: ratio 3.00x')\n")
+    assert main(["bench", "plain", "--dir", str(tmp_path)]) == 0
+    assert "ratio 3.00x" in capsys.readouterr().out

@@ -5,8 +5,9 @@ A benchmark is a script `benchmarks/bench_<name>.py`. Run with `--json` (and
 `--quick` for small settings) it prints, as its last line, a JSON list of rows
 `{"figure", "value", "unit", "reference", "reference_name", "better"}` (`better` is
 "higher" or "lower"; `reference` may be null) and optionally `{"figure": "info",
-"info": {...}}`. A script that prints something else is shown as it is. Each script
-runs in its own process, so it can set up its devices (e.g. XLA_FLAGS) before JAX starts.
+"info": {...}}`. A script without a `--json` option is run plainly and its output shown
+as it is. Each script runs in its own process, so it can set up its devices (e.g.
+XLA_FLAGS) before JAX starts.
 """
 
 import json
@@ -87,7 +88,10 @@ def run(args) -> int:
         raise ValueError(f"no bench_*.py scripts in {args.dir or default_dir()}")
     failed = 0
     for name in args.names or list(scripts):
-        cmd = [sys.executable, str(scripts[name]), "--json"] + (["--quick"] if args.quick else [])
+        # Scripts that know `--json` give rows for the table; others print their own report.
+        wants_json = "--json" in scripts[name].read_text()
+        cmd = [sys.executable, str(scripts[name])] + (["--json"] if wants_json else [])
+        cmd += ["--quick"] if args.quick else []
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
         if proc.returncode != 0:
             failed += 1
