@@ -18,6 +18,7 @@ import numpy as np
 import scipy.optimize
 
 import jaxsnake  # noqa: F401  (float64)
+from jaxsnake.optimize import GaitProblem
 from jaxsnake.optimize import _tasks as tasks
 
 
@@ -43,11 +44,42 @@ def gradient_cost(problem):
     def x_final(a):
         return problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
 
+    forward_problem = GaitProblem(
+        problem.system,
+        problem.q0,
+        problem.qdot0,
+        t1=problem.t1,
+        ts=problem.ts,
+        model=problem.model,
+        inputs=problem.inputs,
+        rtol=problem.rtol,
+        atol=problem.atol,
+        max_steps=problem.max_steps,
+        mode="forward",
+    )
+
+    def x_final_forward(a):
+        return forward_problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+
+    def value_and_jacfwd(a):
+        return x_final_forward(a), jax.jacfwd(x_final_forward)(a)
+
     a = jnp.array([1.2, 0.6, 0.3])
     fwd, grad = jax.jit(x_final), jax.jit(jax.value_and_grad(x_final))
-    t_f, t_g = _best_time(fwd, a), _best_time(grad, a)
+    jvp_grad = jax.jit(value_and_jacfwd)
+    t_f, t_g, t_j = _best_time(fwd, a), _best_time(grad, a), _best_time(jvp_grad, a)
     m_f, m_g = _memory(x_final, a), _memory(jax.value_and_grad(x_final), a)
-    return dict(forward_s=t_f, gradient_s=t_g, ratio=t_g / t_f, forward_bytes=m_f, gradient_bytes=m_g)
+    m_j = _memory(value_and_jacfwd, a)
+    return dict(
+        forward_s=t_f,
+        gradient_s=t_g,
+        ratio=t_g / t_f,
+        forward_bytes=m_f,
+        gradient_bytes=m_g,
+        jacfwd_s=t_j,
+        jacfwd_ratio=t_j / t_f,
+        jacfwd_bytes=m_j,
+    )
 
 
 def nelder_mead_drive(problem, maxfev):
@@ -113,7 +145,11 @@ def main():
         f"gradient {g['gradient_bytes'] / 1e6:.2f} MB "
         f"(ratio {g['gradient_bytes'] / max(g['forward_bytes'], 1):.1f}x)"
     )
-    cost = g["ratio"]
+    print(
+        f"forward mode (diffrax.ForwardMode, jacfwd over the 3 parameters): {g['jacfwd_s'] * 1e3:.2f} ms: "
+        f"ratio {g['jacfwd_ratio']:.2f}x (target <= 5x), memory {g['jacfwd_bytes'] / 1e6:.2f} MB"
+    )
+    cost = min(g["ratio"], g["jacfwd_ratio"])
 
     print("\n## drive: maximise x(4π), |a_psi| <= 1.5, |a_phi| <= 1")
     t = time.perf_counter()

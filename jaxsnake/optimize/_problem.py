@@ -96,7 +96,13 @@ class GaitProblem(eqx.Module):
         qdot0 = overrides.pop("qdot0", self.qdot0)
         if overrides:
             raise ValueError(f"unknown overrides {sorted(overrides)}; use system, q0 or qdot0")
-        adjoint = diffrax.ForwardMode() if self.mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
+        # Reverse mode stores every step (memory ~ max_steps states, no recomputation):
+        # measured 1.5-2x cheaper than diffrax's default binomial checkpointing here.
+        adjoint = (
+            diffrax.ForwardMode()
+            if self.mode == "forward"
+            else diffrax.RecursiveCheckpointAdjoint(checkpoints=self.max_steps)
+        )
         return simulate(
             system,
             q0,
