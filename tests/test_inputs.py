@@ -6,28 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _snakeboard_runs import NT, REALISTIC, STUDY
+from _snakeboard_runs import run as _run
 from jaxtyping import Array, Float
 from scipy.interpolate import PPoly, make_interp_spline
 
 import jaxsnake as js
-
-NT = 257
-TOL = dict(rtol=1e-12, atol=1e-12)
-REALISTIC = js.SnakeboardParams.realistic()
-STUDY = js.SnakeboardParams.gait_study()
-
-
-def _run(params, q0, qdot0, inputs, t1, model="nonholonomic"):
-    return js.simulate(
-        js.Snakeboard(params),
-        q0,
-        qdot0,
-        t1=t1,
-        ts=jnp.linspace(0.0, t1, NT),
-        model=model,
-        inputs=inputs,
-        **TOL,
-    )
 
 
 def test_sinusoidal_gait_values_and_derivatives():

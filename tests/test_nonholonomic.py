@@ -8,27 +8,11 @@ each (model, input type) configuration compiles once for the whole file.
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _snakeboard_runs import REALISTIC, STUDY, TOL
+from _snakeboard_runs import run as _run
 from scipy.integrate import romb, solve_ivp
 
 import jaxsnake as js
-
-NT = 257
-TOL = dict(rtol=1e-12, atol=1e-12)
-REALISTIC = js.SnakeboardParams.realistic()
-STUDY = js.SnakeboardParams.gait_study()
-
-
-def _run(params, q0, qdot0, inputs, t1, model="nonholonomic"):
-    return js.simulate(
-        js.Snakeboard(params),
-        q0,
-        qdot0,
-        t1=t1,
-        ts=jnp.linspace(0.0, t1, NT),
-        model=model,
-        inputs=inputs,
-        **TOL,
-    )
 
 
 def _rolling_state(params, x, y, theta, psi, phi, v, psidot, phidot):

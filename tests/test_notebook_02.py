@@ -1,41 +1,21 @@
 """notebooks/02_gaits_and_controls.ipynb: executed with nbclient; the numbers it computes are
 read back and checked against closed forms and theory."""
 
-import json
-import os
-from pathlib import Path
-
-import nbformat
 import numpy as np
 import pytest
-from nbclient import NotebookClient
+from _notebooks import execute_notebook, notebook_results, saved_without_outputs
 
-NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "02_gaits_and_controls.ipynb"
+NOTEBOOK = "02_gaits_and_controls.ipynb"
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    cwd = tmp_path_factory.mktemp("nb02")
-    NotebookClient(
-        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}
-    ).execute()
-    for cell in nb.cells:
-        for out in cell.get("outputs", []):
-            assert out.get("output_type") != "error", out
-            text = out.get("text", "")
-            if out.get("output_type") == "stream" and "NOTEBOOK_RESULTS " in text:
-                return json.loads(text.split("NOTEBOOK_RESULTS ", 1)[1])
-    raise AssertionError("the notebook printed no NOTEBOOK_RESULTS line")
+    return notebook_results(execute_notebook(NOTEBOOK, tmp_path_factory.mktemp("nb02")))
 
 
 def test_notebook_saved_without_outputs():
     """Oracle: the repository convention — notebooks are committed without outputs."""
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    assert all(
-        not c.get("outputs") and c.get("execution_count") is None for c in nb.cells if c.cell_type == "code"
-    )
+    assert saved_without_outputs(NOTEBOOK)
 
 
 def test_notebook_numbers(results):
