@@ -6,7 +6,6 @@ Errors print one line and exit with status 2.
 
 import argparse
 import importlib
-import importlib.util
 import sys
 
 # Command modules, in the order `jaxsnake --help` lists them.
@@ -26,8 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxsnake", description="Differentiable snakeboard mechanics in JAX.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        if importlib.util.find_spec(f"jaxsnake.cli._{name}") is not None:
-            importlib.import_module(f"jaxsnake.cli._{name}").add_parser(sub)
+        importlib.import_module(f"jaxsnake.cli._{name}").add_parser(sub)
     return parser
 
 
