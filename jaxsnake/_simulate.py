@@ -170,10 +170,8 @@ def simulate(
     N = model_dimension(system, model)
     lengths = (N, n) if model == "extended" else (N,)
     q0 = _pad(_vector(q0, "q0", lengths), N)
-    L = model_lagrangian(system, model)
     if p0 is not None:
         p0 = _vector(p0, "p0", (N,))
-        qdot0 = mechanics.velocities(L, q0, p0)
     else:
         qdot0 = _pad(_vector(qdot0, "qdot0", lengths), N)
 
@@ -184,20 +182,19 @@ def simulate(
 
     m = len(system.inputs)
     if isinstance(inputs, PrescribedShape):
-        s, sdot, _ = signal_derivatives(inputs.signal, t0)
+        s = jax.eval_shape(inputs.signal, t0)
         if s.shape != (m,):
             raise ValueError(f"the prescribed shape must have {m} components {system.inputs}, got {s.shape}")
-        idx = shape_indices(system)
-        q0 = q0.at[idx].set(s)
-        qdot0 = qdot0.at[idx].set(sdot)
     elif isinstance(inputs, AbstractTorque):
-        u = jax.eval_shape(inputs, t0, q0[:n], qdot0[:n])
+        u = jax.eval_shape(inputs, t0, q0[:n], jnp.zeros(n, q0.dtype))
         if u.shape != (m,):
             raise ValueError(f"the torque must have {m} components {system.inputs}, got {u.shape}")
 
-    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0, linear_solver)))
-    if is_concrete(q0, qdot0):
-        rank, matrix = (abs(float(v)) for v in singularity_indicators(system, q0))
+    q0, qdot0, y0, signs, lu_indicators, residual = _initial_state(
+        system, model, formulation, linear_solver, inputs, q0, qdot0, p0, t0
+    )
+    if is_concrete(y0, lu_indicators, residual):
+        rank, matrix = (abs(float(v)) for v in lu_indicators)
         if rank < RANK_TOLERANCE:
             raise ValueError(
                 "the initial configuration is singular: the constraint one-forms lose rank there"
@@ -206,18 +203,14 @@ def simulate(
             raise ValueError(
                 "the initial configuration is singular: the system matrix (2.27) is singular there"
             )
+        if not np.all(np.isfinite(np.asarray(y0))):
+            raise ValueError("the initial state is not finite (singular Legendre map for p0?)")
         if model == "nonholonomic" and k:
-            residual = float(jnp.max(jnp.abs(system.constraint_forms(q0) @ qdot0)))
-            if residual > INITIAL_RESIDUAL_TOLERANCE * (1.0 + float(jnp.max(jnp.abs(qdot0)))):
+            if float(residual) > INITIAL_RESIDUAL_TOLERANCE * (1.0 + float(jnp.max(jnp.abs(qdot0)))):
                 raise ValueError(
-                    f"qdot0 violates the constraints (|W q̇| = {residual:.3g}); use "
+                    f"qdot0 violates the constraints (|W q̇| = {float(residual):.3g}); use "
                     "jaxsnake.project_velocities to make it consistent"
                 )
-
-    if formulation == "hamiltonian":
-        y0 = jnp.concatenate([q0, mechanics.momenta(L, q0, qdot0)])
-    else:
-        y0 = jnp.concatenate([q0, qdot0])
 
     solver = diffrax.Tsit5() if solver is None else solver
     if stepsize_controller is None:
@@ -242,6 +235,32 @@ def simulate(
         stop_at_singularity,
         progress_meter,
     )
+
+
+@eqx.filter_jit
+def _initial_state(system, model, formulation, linear_solver, inputs, q0, qdot0, p0, t0):
+    """The initial state and its diagnostics, compiled (eager autodiff of L takes tens of
+    milliseconds per call): velocities from `p0` if given, the shape coordinates put on a
+    prescribed motion, y0 of the formulation, the signs of the singularity indicators, the
+    LU indicators for the singularity checks and the constraint residual |W q̇|."""
+    n = num_coordinates(system)
+    L = model_lagrangian(system, model)
+    if p0 is not None:
+        qdot0 = mechanics.velocities(L, q0, p0, check=False)
+    if isinstance(inputs, PrescribedShape):
+        s, sdot, _ = signal_derivatives(inputs.signal, t0)
+        idx = shape_indices(system)
+        q0 = q0.at[idx].set(s)
+        qdot0 = qdot0.at[idx].set(sdot)
+    if formulation == "hamiltonian":
+        y0 = jnp.concatenate([q0, mechanics.momenta(L, q0, qdot0)])
+    else:
+        y0 = jnp.concatenate([q0, qdot0])
+    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0, linear_solver)))
+    lu_indicators = jnp.stack(singularity_indicators(system, q0))
+    W = system.constraint_forms(q0[:n])
+    residual = jnp.max(jnp.abs(W @ qdot0[:n])) if W.shape[0] else jnp.zeros((), q0.dtype)
+    return q0, qdot0, y0, signs, lu_indicators, residual
 
 
 def _singularity_margins(system, y, N: int, signs, linear_solver: str = "lu"):
