@@ -120,7 +120,9 @@ def _timed(fn):
     return out, time.perf_counter() - t
 
 
-def run(quick: bool = False, chunk_size: int = 32, scipy_every: int | None = None) -> list[dict]:
+def run(
+    quick: bool = False, chunk_size: int = 1024, lanes: int = 16, scipy_every: int | None = None
+) -> list[dict]:
     """The figures of this benchmark, each next to its reference where there is one."""
     warnings.simplefilter("ignore", js.PhysicalityWarning)
     n = 256 if quick else 1024
@@ -141,6 +143,7 @@ def run(quick: bool = False, chunk_size: int = 32, scipy_every: int | None = Non
             q0,
             qdot0,
             chunk_size=chunk_size,
+            lanes=lanes,
             cost_hint="speed",
             progress=False,
             devices=devices,
@@ -177,9 +180,6 @@ def run(quick: bool = False, chunk_size: int = 32, scipy_every: int | None = Non
     maxrss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {ndev} JAX CPU devices, {jax.default_backend()}"
     thr, thr_ref = n / t_batch, n / t_scipy_full
-    from jaxsnake._batch import _order
-
-    n_tail = _order("speed", dict(qdot0=qdot0, p0=None), n, chunk_size, ndev)[1]
     rows += [
         dict(figure=f"batch throughput, {n} trajectories, {ndev} devices", value=thr, unit="traj/s",
              reference=thr_ref, reference_name="scipy RK45 loop", better="higher"),
@@ -215,7 +215,7 @@ def run(quick: bool = False, chunk_size: int = 32, scipy_every: int | None = Non
         scipy_capped=int(sum(ys is None for ys, _ in scipy_runs)),
         scipy_rhs_evaluations=int(sum(nfev for _, nfev in scipy_runs)),
         chunk_size=chunk_size,
-        tail=n_tail,
+        lanes=lanes,
         solver="Dopri8 (diffrax), linear_solver='schur', cost_hint='speed'",
     )
     for row in rows:
@@ -227,11 +227,12 @@ def run(quick: bool = False, chunk_size: int = 32, scipy_every: int | None = Non
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="256 trajectories instead of 1024")
-    parser.add_argument("--chunk-size", type=int, default=32)
+    parser.add_argument("--chunk-size", type=int, default=1024)
+    parser.add_argument("--lanes", type=int, default=16, help="lanes of each device's pool")
     parser.add_argument("--scipy-every", type=int, default=None, help="time SciPy on every k-th condition")
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
     args = parser.parse_args(argv)
-    rows = run(quick=args.quick, chunk_size=args.chunk_size, scipy_every=args.scipy_every)
+    rows = run(quick=args.quick, chunk_size=args.chunk_size, lanes=args.lanes, scipy_every=args.scipy_every)
     if args.json:
         print(json.dumps(rows))
     else:

@@ -1,9 +1,10 @@
 """`simulate_batch`: many trajectories in one jit-compiled call, chunked and sharded.
 
-The batch runs as `vmap` of `simulate` inside `jax.shard_map` over a one-axis device
-`Mesh` ("batch"): each device integrates its own slice of a chunk with its own adaptive
-`while` loop (no cross-device synchronisation per step), and chunks run one after the
-other with a progress bar on the host in between.
+The batch runs inside `jax.shard_map` over a one-axis device `Mesh` ("batch"): each
+device sets up its slice of a chunk as `simulate` would (`vmap`), integrates it on its
+own pool of lanes (`_pool.integrate_pool`, no cross-device synchronisation per step),
+and assembles the trajectories; chunks run one after the other with a progress bar on
+the host in between.
 
 Several hosts: start one process per host (or per GPU), call
 `jax.distributed.initialize(...)` before anything else touches JAX, and make the same
@@ -23,6 +24,7 @@ at the top of run.py (under SLURM, `srun -N 2 python run.py` and a bare
 import math
 from collections.abc import Iterable, Sequence
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -31,13 +33,17 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ._dynamics import model_dimension, shape_indices, singularity_indicators
+from ._pool import integrate_pool
 from ._simulate import (
     INITIAL_RESIDUAL_TOLERANCE,
     RANK_TOLERANCE,
     SINGULAR_TOLERANCE,
+    SINGULARITY_ROOT_FINDER,
     _as_system,
+    _assemble,
     _pad,
-    simulate,
+    _problem,
+    singularity_condition,
 )
 from ._trajectory import Trajectory
 from .inputs import PrescribedShape, signal_derivatives
@@ -46,13 +52,12 @@ from .systems import num_constraints, num_coordinates
 BATCHABLE = ("system", "q0", "qdot0", "p0", "inputs")
 """The arguments of `simulate_batch` that can carry a batch axis."""
 
-DEFAULT_CHUNK_SIZE = 256
+DEFAULT_CHUNK_SIZE = 1024
 """Trajectories per chunk when `chunk_size` is not given (rounded up to a multiple of
 the number of devices)."""
 
-TAIL_RATIO = 100.0
-"""With a `cost_hint`, elements whose hint exceeds this multiple of the median run one
-per device instead of holding up a whole chunk."""
+DEFAULT_LANES = 16
+"""Elements each device integrates at once (its pool's lanes, see `integrate_pool`)."""
 
 _AXIS = "batch"
 _NOT_ALLOWED = ("progress_meter", "system", "q0", "qdot0", "p0", "inputs")
@@ -205,30 +210,76 @@ def _merge(batched: dict, shared: dict) -> dict:
     return {n: (batched[n] if n in batched else shared[n]) for n in BATCHABLE}
 
 
-def _single_run(a: dict, kwargs: dict):
-    return simulate(a["system"], a["q0"], a["qdot0"], p0=a["p0"], inputs=a["inputs"], **kwargs)
+# The parts of `simulate`'s problem that differ from element to element.
+_PER_ELEMENT = ("system", "inputs", "y0", "signs")
 
 
 @eqx.filter_jit
-def _run_chunk(batched: dict, shared: dict, kwargs: dict, mesh: Mesh):
-    """One chunk: `vmap(simulate)` over the leading axis of `batched`, inside `shard_map`
-    so that each device runs its own slice with its own adaptive loop. Returns the
-    batched `Trajectory` (its non-array parts are static outputs of the jit)."""
+def _run_chunk(batched: dict, counts, shared: dict, kwargs: dict, mesh: Mesh, lanes: int):
+    """One chunk, inside `shard_map` so that each device runs its own slice: each
+    element's problem as `simulate` sets it up (`vmap`), the slice integrated by a pool
+    of `lanes` lanes (`integrate_pool`, the steps of `diffeqsolve`), and each element's
+    `Trajectory` assembled as `simulate` does. Returns the batched `Trajectory` (its
+    non-array parts are static outputs of the jit)."""
     b_arr, b_static = eqx.partition(batched, eqx.is_array)
     s_arr, s_static = eqx.partition(shared, eqx.is_array)
     static_out = []
 
-    def one(b, s):
-        a = _merge(eqx.combine(b, b_static), eqx.combine(s, s_static))
-        arrays, static = eqx.partition(_single_run(a, kwargs), eqx.is_array)
-        static_out.append(static)  # trace-time side channel: the Trajectory's static part
-        return arrays
+    def local(b, count, s):
+        statics = []
 
-    def local(b, s):
-        return jax.vmap(one, in_axes=(0, None))(b, s)
+        def prepare(b):
+            a = _merge(eqx.combine(b, b_static), eqx.combine(s, s_static))
+            problem = _problem(a["system"], a["q0"], a["qdot0"], p0=a["p0"], inputs=a["inputs"], **kwargs)
+            arrays, static = eqx.partition(problem, eqx.is_array)
+            statics.append(static)  # trace-time side channel: the problem's static part
+            return arrays
 
-    sharded = jax.shard_map(local, mesh=mesh, in_specs=(P(_AXIS), P()), out_specs=P(_AXIS), check_vma=False)
-    arrays = sharded(b_arr, s_arr)
+        arrays = jax.vmap(prepare)(b)
+        per = eqx.combine({k: arrays[k] for k in _PER_ELEMENT}, {k: statics[0][k] for k in _PER_ELEMENT})
+        common = [{k: v for k, v in tree.items() if k not in _PER_ELEMENT} for tree in (arrays, statics[0])]
+        common = eqx.combine(jax.tree.map(lambda x: x[0], common[0]), common[1])  # equal in every row
+        dynamics, stabilization = common["dynamics"], common["stabilization"]
+        N = per["y0"].shape[-1] // 2  # y = (q, q̇) or (q, p)
+
+        def vector_field(t, y, args):
+            return dynamics(t, y, (args[0], args[1], stabilization))
+
+        def condition(t, y, args):
+            return singularity_condition(args[0], y, N, args[2], dynamics.linear_solver)
+
+        saved = integrate_pool(
+            vector_field,
+            condition if common["stop_at_singularity"] else None,
+            SINGULARITY_ROOT_FINDER,
+            common["solver"],
+            common["controller"],
+            common["t0"],
+            common["t1"],
+            common["ts"],
+            common["dt0"],
+            common["max_steps"],
+            per["y0"],
+            (per["system"], per["inputs"], per["signs"]),
+            min(lanes, per["y0"].shape[0]),
+            count=count[0],
+        )
+
+        def assemble(system, inputs, y0, signs, saved_ts, saved_ys, code, num_steps):
+            trajectory = _assemble(
+                dynamics, system, inputs, y0, common["ts"], stabilization, signs, saved_ts, saved_ys, code,
+                num_steps,
+            )  # fmt: skip
+            arrays, static = eqx.partition(trajectory, eqx.is_array)
+            static_out.append(static)  # the Trajectory's static part
+            return arrays
+
+        return eqx.filter_vmap(assemble)(per["system"], per["inputs"], per["y0"], per["signs"], *saved)
+
+    sharded = jax.shard_map(
+        local, mesh=mesh, in_specs=(P(_AXIS), P(_AXIS), P()), out_specs=P(_AXIS), check_vma=False
+    )
+    arrays = sharded(b_arr, counts, s_arr)
     return eqx.combine(arrays, static_out[0])
 
 
@@ -244,10 +295,17 @@ def simulate_batch(
     progress: bool = True,
     devices: Sequence[jax.Device] | None = None,
     cost_hint=None,
+    lanes: int = DEFAULT_LANES,
     **simulate_kwargs,
 ) -> Trajectory:
-    """Simulate a batch of trajectories: `vmap` of `jaxsnake.simulate`, jit-compiled once,
-    run in chunks and sharded over devices.
+    """Simulate a batch of trajectories, each as `jaxsnake.simulate` would, jit-compiled
+    once, in chunks, sharded over devices and integrated by a pool of lanes.
+
+    Each device integrates its share of a chunk on `lanes` lanes (`integrate_pool`):
+    a lane whose element ends takes the next one, so a chunk costs about the sum of its
+    elements' steps rather than its slowest element's steps times its size (what a
+    `vmap` of `diffeqsolve` costs); the steps are diffrax's own, so element i equals
+    `simulate` on element i to round-off.
 
     **Which arguments are batched** (`batch`): a name or a sequence of names among
     `"system"`, `"q0"`, `"qdot0"`, `"p0"`, `"inputs"`. A batched argument is a PyTree
@@ -262,11 +320,13 @@ def simulate_batch(
     **Arguments:**
     - `system`, `q0`, `qdot0`, `p0`, `inputs`: as for `simulate`, with a batch axis where
       batched.
-    - `chunk_size`: trajectories integrated at once (default `DEFAULT_CHUNK_SIZE`, at
-      most B); rounded up to a multiple of the number of devices. The last chunk is
-      padded (by repeating its last element, then dropped), so one compilation serves
-      every chunk. Smaller chunks use less memory; a `vmap` of an adaptive solver runs
-      each chunk for as many steps as its slowest element needs.
+    - `chunk_size`: trajectories per call (default `DEFAULT_CHUNK_SIZE`, at most B),
+      rounded up to a multiple of the number of devices; it bounds the memory of the
+      outputs. The last chunk is padded (and the padding skipped), so one compilation
+      serves every chunk.
+    - `lanes`: trajectories each device integrates at once (default `DEFAULT_LANES`).
+      More lanes amortise the per-step overhead; at the end of a chunk the last few
+      running elements move to a pool of `lanes // 8`.
     - `progress`: a tqdm progress bar on the host, advanced after each chunk.
     - `devices`: the devices to shard each chunk over (default `jax.devices()`: every
       GPU of a machine, or every device of every host after `jax.distributed.initialize`;
@@ -274,11 +334,9 @@ def simulate_batch(
       `jax.config.update("jax_num_cpu_devices", K)` before JAX starts makes K devices).
     - `cost_hint`: `None`, an array (B,) of estimated costs (e.g. expected step counts),
       or `"speed"` (the largest |q̇₀| (or |p₀|) of each element). The batch is then
-      integrated in decreasing order of the hint, so each chunk (and each device's part
-      of it) holds elements of similar cost and waits less for its slowest one; the
-      elements whose hint exceeds `TAIL_RATIO` (100) times the median (at most half a
-      chunk) run together in a small chunk of their own (a second compilation).
-      Results come back in the original order, unchanged.
+      integrated costliest first, which keeps the lanes busy to the end of each chunk,
+      and each chunk is dealt to the devices back and forth (`_deal`) so that they get
+      similar shares. Results come back in the original order, unchanged.
     - `**simulate_kwargs`: everything else `simulate` takes (`t1`, `t0`, `ts`, `model`,
       `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`, `adjoint`,
       `max_steps`, `stop_at_singularity`, `stabilization`, `linear_solver`), shared by
@@ -289,9 +347,9 @@ def simulate_batch(
 
     **Raises:** `ValueError` for an unknown or missing batched argument, batched leaves
     with different leading sizes or without a batch axis, an empty batch, a non-positive
-    `chunk_size`, a `cost_hint` of the wrong shape, initial data with NaN/inf, a
-    singular or (nonholonomic) inconsistent initial state (naming the first bad
-    element), and everything `simulate` raises.
+    `chunk_size` or `lanes`, a constant step size without `dt0`, a `cost_hint` of the
+    wrong shape, initial data with NaN/inf, a singular or (nonholonomic) inconsistent
+    initial state (naming the first bad element), and everything `simulate` raises.
     """
     for name in simulate_kwargs:
         if name in _NOT_ALLOWED:
@@ -304,6 +362,12 @@ def simulate_batch(
         raise ValueError("give qdot0 or p0, not both")
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    if int(lanes) != lanes or lanes < 1:
+        raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
+    controller = simulate_kwargs.get("stepsize_controller")
+    if controller is not None and not isinstance(controller, diffrax.AbstractAdaptiveStepSizeController):
+        if simulate_kwargs.get("dt0") is None:
+            raise ValueError("a stepsize_controller that is not adaptive needs dt0=")
     args = dict(
         system=_as_system(system),
         q0=_float_array(q0),
@@ -325,11 +389,7 @@ def simulate_batch(
     r_sharding = NamedSharding(mesh, P())
     arrays, static = eqx.partition(args, eqx.is_array)
     host = jax.tree.map(np.asarray, {n: arrays[n] for n in names})
-    order, n_tail = _order(cost_hint, args, B, chunk, ndev)
-    # (start, stop, chunk size): the costliest elements in one small chunk of their own
-    # (split over the devices), the rest in chunks.
-    tail_chunk = ndev * math.ceil(n_tail / ndev)
-    segments = [(0, n_tail, tail_chunk), (n_tail, B, chunk)] if n_tail else [(0, B, chunk)]
+    order = _order(cost_hint, args, B)
     if order is not None:
         host = jax.tree.map(lambda x: x[order], host)
     shared = {
@@ -337,22 +397,26 @@ def simulate_batch(
         for n in BATCHABLE
         if n not in names
     }
+    deal = _deal(chunk, ndev)
+    undeal = np.argsort(deal)
 
-    def chunk_args(start, stop, size):
-        part = jax.tree.map(lambda x: _to_global(_slice_pad(x[start:stop], size), b_sharding), host)
-        return {n: eqx.combine(part[n], static[n]) for n in names}
+    def chunk_args(start, stop):
+        part = jax.tree.map(lambda x: _to_global(_slice_pad(x[start:stop], chunk)[deal], b_sharding), host)
+        # the padding comes last on every device, which skips it
+        counts = (deal < stop - start).reshape(ndev, -1).sum(axis=1).astype(np.int32)
+        return {n: eqx.combine(part[n], static[n]) for n in names}, _to_global(counts, b_sharding)
 
     from tqdm.auto import tqdm
 
     pieces = []
     with tqdm(total=B, desc="simulate_batch", unit="traj", disable=not progress) as bar:
-        for first, last, size in segments:
-            for start in range(first, last, size):
-                stop = min(start + size, last)
-                out = _run_chunk(chunk_args(start, stop, size), shared, kwargs, mesh)
-                arrays, template = eqx.partition(out, eqx.is_array)
-                pieces.append(jax.tree.map(lambda x: _to_host(x)[: stop - start], arrays))
-                bar.update(stop - start)
+        for start in range(0, B, chunk):
+            stop = min(start + chunk, B)
+            part, counts = chunk_args(start, stop)
+            out = _run_chunk(part, counts, shared, kwargs, mesh, lanes)
+            arrays, template = eqx.partition(out, eqx.is_array)
+            pieces.append(jax.tree.map(lambda x: _to_host(x)[undeal][: stop - start], arrays))
+            bar.update(stop - start)
     inverse = None if order is None else np.argsort(order)
 
     def gather(*xs):
@@ -362,17 +426,10 @@ def simulate_batch(
     return eqx.combine(jax.tree.map(gather, *pieces), template)
 
 
-def _order(cost_hint, args: dict, B: int, chunk: int, ndev: int):
-    """(order, n_tail): the order in which to integrate the batch (or `None`) and how
-    many of its first elements form the tail.
-
-    By decreasing `cost_hint`; the tail — the elements whose hint exceeds
-    `TAIL_RATIO` × the median, at most a chunk's worth — runs in a chunk of its own
-    (else a `vmap` would make a whole chunk wait for them); the rest in chunks. Every
-    full chunk, the tail's included, is dealt round-robin to the devices so that every
-    device's slice holds a similar mix of costs."""
+def _order(cost_hint, args: dict, B: int):
+    """The order in which to integrate the batch, costliest first (or `None`)."""
     if cost_hint is None:
-        return None, 0
+        return None
     if isinstance(cost_hint, str):
         if cost_hint != "speed":
             raise ValueError(
@@ -381,18 +438,19 @@ def _order(cost_hint, args: dict, B: int, chunk: int, ndev: int):
         v = args["qdot0"] if args["qdot0"] is not None else args["p0"]
         v = np.asarray(v)
         if v.ndim != 2:
-            return None, 0  # the velocities are shared: nothing to sort by
+            return None  # the velocities are shared: nothing to sort by
         cost_hint = np.max(np.abs(v), axis=1)
     hint = np.asarray(cost_hint, dtype=float)
     if hint.shape != (B,) or not np.all(np.isfinite(hint)):
         raise ValueError(f"cost_hint must be a finite array of shape ({B},), got shape {hint.shape}")
-    order = np.argsort(-hint, kind="stable")
-    n_tail = min(int(np.sum(hint > TAIL_RATIO * np.median(hint))), chunk // 2)
-    blocks = [(n_tail, B, chunk)]
-    if n_tail and n_tail % ndev == 0:
-        blocks.insert(0, (0, n_tail, n_tail))
-    for first, last, size in blocks:
-        for start in range(first, last - size + 1, size):
-            block = order[start : start + size]
-            order[start : start + size] = block.reshape(size // ndev, ndev).T.reshape(-1)
-    return order, n_tail
+    return np.argsort(-hint, kind="stable")
+
+
+def _deal(size: int, ndev: int) -> np.ndarray:
+    """The permutation of a chunk's rows that deals them to the devices (`shard_map`
+    gives each device a contiguous slice) back and forth, 0, 1, …, ndev − 1, ndev − 1,
+    …, 0, 0, 1, …: after a `cost_hint` (costliest first) every device gets a similar
+    share of the costly elements, in the chunk's order."""
+    rounds = np.arange(size).reshape(size // ndev, ndev)
+    rounds[1::2] = rounds[1::2, ::-1]
+    return rounds.T.reshape(-1)

@@ -17,6 +17,7 @@ from ._dynamics import (
     shape_indices,
     singularity_indicators,
 )
+from ._pool import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_SUCCESSFULLY, end_code, initial_step
 from ._trajectory import Trajectory, mask_after_stop
 from .inputs import AbstractInput, AbstractTorque, PrescribedShape, signal_derivatives
 from .mechanics._checks import is_concrete
@@ -146,6 +147,35 @@ def simulate(
     model or formulation, an unsupported combination, an inconsistent nonholonomic
     initial velocity, or a singular initial configuration.
     """
+    return _integrate(**_problem(**locals()))
+
+
+def _problem(
+    system,
+    q0,
+    qdot0=None,
+    *,
+    p0=None,
+    t1,
+    t0=0.0,
+    ts=None,
+    model: str = "extended",
+    formulation: str = "lagrangian",
+    inputs: AbstractInput | None = None,
+    solver: diffrax.AbstractSolver | None = None,
+    stepsize_controller: diffrax.AbstractStepSizeController | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    dt0=None,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    max_steps: int = 16384,
+    stop_at_singularity: bool = True,
+    stabilization: float = 1.0,
+    progress_meter: diffrax.AbstractProgressMeter | None = None,
+    linear_solver: str = "lu",
+) -> dict:
+    """The checked arguments of `_integrate` for `simulate`'s arguments (raises as
+    `simulate` documents)."""
     system = _as_system(system)
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")
@@ -217,24 +247,25 @@ def simulate(
         stepsize_controller = diffrax.PIDController(rtol=rtol, atol=atol)
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     progress_meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter
-    return _integrate(
-        Dynamics(model, formulation, linear_solver),
-        system,
-        inputs,
-        y0,
-        t0,
-        t1,
-        ts,
-        jnp.asarray(stabilization, dtype=q0.dtype),
-        signs,
-        solver,
-        stepsize_controller,
-        adjoint,
-        dt0,
-        max_steps,
-        stop_at_singularity,
-        progress_meter,
+    problem = dict(
+        dynamics=Dynamics(model, formulation, linear_solver),
+        system=system,
+        inputs=inputs,
+        y0=y0,
+        t0=t0,
+        t1=t1,
+        ts=ts,
+        stabilization=jnp.asarray(stabilization, dtype=q0.dtype),
+        signs=signs,
+        solver=solver,
+        controller=stepsize_controller,
+        adjoint=adjoint,
+        dt0=dt0,
+        max_steps=max_steps,
+        stop_at_singularity=stop_at_singularity,
+        progress_meter=progress_meter,
     )
+    return problem
 
 
 @eqx.filter_jit
@@ -270,23 +301,30 @@ def _singularity_margins(system, y, N: int, signs, linear_solver: str = "lu"):
     return signs[0] * rank - RANK_TOLERANCE, signs[1] * matrix - SINGULAR_TOLERANCE
 
 
+def singularity_condition(system, y, N: int, signs, linear_solver: str = "lu"):
+    """The event condition: the nearer of the two margins (one scalar, so bisection can
+    locate the crossing)."""
+    return jnp.minimum(*_singularity_margins(system, y, N, signs, linear_solver))
+
+
+# flip=True: the margin always decreases through its root. (The default "detect" checks
+# the bracket, which under vmap fails for the elements without an event.)
+SINGULARITY_ROOT_FINDER = optx.Bisection(rtol=1e-12, atol=1e-12, flip=True)
+
+
 def _singularity_event(N: int, signs, linear_solver: str = "lu"):
-    # One scalar condition (the nearer margin), so bisection can locate the crossing.
     def condition(t, y, args, **kwargs):
-        return jnp.minimum(*_singularity_margins(args[0], y, N, signs, linear_solver))
+        return singularity_condition(args[0], y, N, signs, linear_solver)
 
-    # flip=True: the margin always decreases through its root. (The default "detect"
-    # checks the bracket, which under vmap fails for the elements without an event.)
-    return diffrax.Event(condition, root_finder=optx.Bisection(rtol=1e-12, atol=1e-12, flip=True))
+    return diffrax.Event(condition, root_finder=SINGULARITY_ROOT_FINDER)
 
 
-def _status(sol, rank_margin, matrix_margin):
-    R = diffrax.RESULTS
-    status = jnp.where(sol.result == R.successful, 0, 4)
+def _status(code, rank_margin, matrix_margin):
+    status = jnp.where(code == ENDED_SUCCESSFULLY, 0, 4)
     near_rank_loss = (rank_margin <= matrix_margin) | (rank_margin < RANK_CLASSIFICATION)
     event = jnp.where(near_rank_loss, 2, 1)
-    status = jnp.where(sol.result == R.event_occurred, event, status)
-    status = jnp.where(sol.result == R.max_steps_reached, 3, status)
+    status = jnp.where(code == ENDED_AT_EVENT, event, status)
+    status = jnp.where(code == ENDED_AT_MAX_STEPS, 3, status)
     return status.astype(jnp.int32)
 
 
@@ -312,6 +350,7 @@ def _integrate(
     N = model_dimension(system, dynamics.model)
     args = (system, inputs, stabilization)
     event = _singularity_event(N, signs, dynamics.linear_solver) if stop_at_singularity else None
+    dt0 = initial_step(dynamics, solver, controller, t0, t1, y0, args, dt0)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(dynamics),
         solver,
@@ -328,14 +367,26 @@ def _integrate(
         throw=False,
         progress_meter=progress_meter,
     )
+    return _assemble(
+        dynamics, system, inputs, y0, ts, stabilization, signs, sol.ts, sol.ys, end_code(sol.result),
+        sol.stats["num_accepted_steps"],
+    )  # fmt: skip
+
+
+def _assemble(dynamics, system, inputs, y0, ts, stabilization, signs, saved_ts, saved_ys, code, num_steps):
+    """The `Trajectory` of one integration from what it saved: `saved_ts` (T + 1,) and
+    `saved_ys` (T + 1, D) in diffrax's layout for `SaveAt(ts=ts, t1=True)`, the end
+    `code` and the number of accepted steps."""
+    N = model_dimension(system, dynamics.model)
+
     # diffrax packs the saves: the ts reached first, then the t1 (or event) save, then
     # inf. The last finite entry is the final state.
-    last = jnp.sum(jnp.isfinite(sol.ts)) - 1
-    t_stop = sol.ts[last]
-    y_final = sol.ys[last]
+    last = jnp.sum(jnp.isfinite(saved_ts)) - 1
+    t_stop = saved_ts[last]
+    y_final = saved_ys[last]
     valid = jnp.arange(ts.shape[0]) < last
-    status = _status(sol, *_singularity_margins(system, y_final, N, signs, dynamics.linear_solver))
-    ys = jnp.where(valid[:, None], sol.ys[:-1], y0)
+    status = _status(code, *_singularity_margins(system, y_final, N, signs, dynamics.linear_solver))
+    ys = jnp.where(valid[:, None], saved_ys[:-1], y0)
     L = model_lagrangian(system, dynamics.model)
     n = num_coordinates(system)
 
@@ -374,7 +425,7 @@ def _integrate(
         q_final=Qf,
         qdot_final=Qdotf,
         p_final=Pf,
-        num_steps=sol.stats["num_accepted_steps"],
+        num_steps=num_steps,
         system=system,
         inputs=inputs,
         model=dynamics.model,

@@ -1,0 +1,321 @@
+"""A pool of integration lanes for a batch: each lane integrates one element of a queue
+and, when that element ends, takes the next one.
+
+A `vmap` of `diffrax.diffeqsolve` runs every element for as many steps as the slowest
+element of its chunk needs; in the thesis benchmark (issue 4 §1) half the work of a
+chunked batch was spent on elements that had already ended. Here a lane that ends is
+refilled at once, so the work is the sum of the elements' steps, not the chunk's
+maximum times its width.
+
+The steps are diffrax's own, taken in the order of `diffeqsolve`'s loop:
+`solver.step`, `controller.adapt_step_size` (with the same clipping to t1), the solver's
+dense interpolation at the output times, the event's sign test after every step and
+`optimistix.root_find` on the last step's interpolant. Each element's saved values
+therefore equal those of `diffeqsolve` with `SaveAt(ts=ts, t1=True)` to round-off (the
+batch tests check 1e-12). Forward only: the pool is not differentiable (use `simulate`
+for gradients).
+"""
+
+from collections.abc import Callable
+
+import diffrax
+import equinox as eqx
+import equinox.internal as eqxi
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+# How an integration ended (shared by `simulate`'s `diffeqsolve` and the pool).
+ENDED_SUCCESSFULLY, ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_OTHERWISE = 0, 1, 2, 3
+
+
+def end_code(result):
+    """The end code of a `diffrax.RESULTS` value."""
+    R = diffrax.RESULTS
+    code = jnp.where(result == R.successful, ENDED_SUCCESSFULLY, ENDED_OTHERWISE)
+    code = jnp.where(result == R.event_occurred, ENDED_AT_EVENT, code)
+    return jnp.where(result == R.max_steps_reached, ENDED_AT_MAX_STEPS, code)
+
+
+def initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0):
+    """dt0 as given, or for an adaptive controller the step its initial-step selection
+    picks (Hairer, Nørsett & Wanner I, II.4) for the `ODETerm` itself. (`diffeqsolve`
+    wraps its terms, for which that selection falls back to 0.01 whatever the problem.)"""
+    if dt0 is not None or not isinstance(controller, diffrax.AbstractAdaptiveStepSizeController):
+        return dt0
+    term = diffrax.ODETerm(vector_field)
+    tnext, _ = controller.init(term, t0, t1, y0, None, args, solver.func, solver.error_order(term))
+    return jax.lax.stop_gradient(tnext - t0)
+
+
+def _select(pred, new, old):
+    """Leafwise `where(pred, new, old)`, `pred` broadcast along the trailing axes."""
+
+    def pick(a, b):
+        a = jnp.asarray(a)  # e.g. the FSAL flag, a Python bool after the first step
+        return jnp.where(jnp.reshape(pred, pred.shape + (1,) * (a.ndim - pred.ndim)), a, b)
+
+    return jax.tree.map(pick, new, old)
+
+
+NARROWING = 8
+"""When the queue is empty and at most `lanes // NARROWING` lanes are still running, they
+move to a pool that narrow."""
+
+
+def _zeros(shape):
+    return jnp.zeros(shape.shape, shape.dtype)
+
+
+def _clip_floor(t1):
+    # diffeqsolve rounds a step end within 100 ULPs of t1 to t1
+    floor = t1
+    for _ in range(100):
+        floor = eqxi.prevbefore(floor)
+    return floor
+
+
+def integrate_pool(
+    vector_field: Callable,
+    condition: Callable | None,
+    root_finder,
+    solver: diffrax.AbstractSolver,
+    controller: diffrax.AbstractStepSizeController,
+    t0,
+    t1,
+    ts,
+    dt0,
+    max_steps: int,
+    y0s,
+    element_args,
+    lanes: int,
+    count=None,
+):
+    """Integrate Q initial value problems y' = f(t, y, args_e), y(t0) = y0_e, on a pool
+    of `lanes` lanes.
+
+    **Arguments:**
+    - `vector_field(t, y, args)`; `condition(t, y, args)` a scalar that ends the
+      integration where it changes sign (located by `root_finder`), or `None`.
+    - `solver`, `controller`, `dt0`, `max_steps`: as for `diffeqsolve`.
+    - `t0`, `t1` scalars, `ts` (T,) output times in [t0, t1].
+    - `y0s` (Q, D), `element_args` a PyTree whose array leaves have a leading axis Q.
+    - `count`: integrate only the first `count` elements (a traced integer; default Q),
+      the rest is padding whose outputs are left unset.
+    - `lanes`: elements integrated at once (1 ≤ lanes ≤ Q). Put the costliest elements
+      first: lanes are refilled in queue order, and the last elements to end finish in
+      a pool of `lanes // NARROWING` lanes.
+
+    **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
+    num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
+    `SaveAt(ts=ts, t1=True)` (outputs reached, then the final state, then inf).
+    """
+    Q, D = y0s.shape
+    T = ts.shape[0]
+    W = lanes
+    count = Q if count is None else count
+    narrow = max(1, lanes // NARROWING)
+    term = diffrax.ODETerm(vector_field)
+    order = solver.error_order(term)
+    floor = _clip_floor(t1)
+    arg_arrays, arg_static = eqx.partition(element_args, eqx.is_array)
+    dtype = y0s.dtype
+
+    def element(e):
+        e = jnp.minimum(e, Q - 1)
+        return y0s[e], eqx.combine(jax.tree.map(lambda x: x[e], arg_arrays), arg_static)
+
+    def start(e):
+        """A lane's state at t0 for element e (`diffeqsolve`'s initial state)."""
+        y0, args = element(e)
+        step0 = initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0)
+        tnext, cstate = controller.init(term, t0, t1, y0, step0, args, solver.func, order)
+        tnext = jnp.minimum(tnext, t1)
+        solver_state = solver.init(term, t0, tnext, y0, args)
+        shapes = eqx.filter_eval_shape(solver.step, term, t0, tnext, y0, args, solver_state, False)
+        lane = dict(
+            e=e,
+            tprev=jnp.asarray(t0, dtype),
+            tnext=jnp.asarray(tnext, dtype),
+            y=y0,
+            solver=solver_state,
+            controller=cstate,
+            k=jnp.zeros((), jnp.int32),  # the next output time
+            steps=jnp.zeros((), jnp.int32),
+            accepted=jnp.zeros((), jnp.int32),
+            failed=jnp.zeros((), bool),
+            event=jnp.zeros((), bool),
+            # the last step (its interval and dense output): outputs and the event root
+            keep=jnp.zeros((), bool),
+            last=(jnp.asarray(t0, dtype), jnp.asarray(t0, dtype), jax.tree.map(_zeros, shapes[2])),
+        )
+        if condition is not None:
+            lane["value"] = condition(t0, y0, args)
+        return lane
+
+    def running(lane):
+        return (lane["tprev"] < t1) & ~lane["failed"] & ~lane["event"] & (lane["steps"] < max_steps)
+
+    def step(lane):
+        """One pass of `diffeqsolve`'s loop body, but for the outputs."""
+        _, args = element(lane["e"])
+        tprev, tnext, y = lane["tprev"], lane["tnext"], lane["y"]
+        y1, y_error, dense, solver_state, solver_result = solver.step(
+            term, tprev, tnext, y, args, lane["solver"], False
+        )
+        y_error = jnp.where(jnp.isnan(y_error), jnp.inf, y_error)
+        keep, new_tprev, new_tnext, _, cstate, cresult = controller.adapt_step_size(
+            tprev, tnext, y, y1, args, y_error, order, lane["controller"]
+        )
+        new_tprev = jnp.minimum(new_tprev, t1)
+        clipped = jnp.where(keep, t1, new_tprev + 0.5 * (t1 - new_tprev))
+        new_tnext = jnp.where(new_tnext > floor, clipped, new_tnext)
+        y_new = jnp.where(keep, y1, y)
+        ok = diffrax.RESULTS.successful
+        failed = (keep & (solver_result != ok)) | (cresult != ok)
+        new = dict(
+            lane,
+            tprev=new_tprev,
+            tnext=new_tnext,
+            y=y_new,
+            solver=_select(keep, solver_state, lane["solver"]),
+            controller=cstate,
+            steps=lane["steps"] + 1,
+            accepted=lane["accepted"] + keep.astype(jnp.int32),
+            failed=lane["failed"] | failed,
+            keep=keep,
+            last=(tprev, tnext, dense),
+        )
+        if condition is not None:
+            value = condition(new_tprev, y_new, args)
+            new["event"] = jnp.sign(lane["value"]) != jnp.sign(value)
+            new["value"] = value
+        return new
+
+    def interpolate(last, t):
+        tprev, tnext, dense = last
+        return solver.interpolation_cls(t0=tprev, t1=tnext, **dense).evaluate(t)
+
+    def save_outputs(pool, active, out_ts, out_ys):
+        """The output times in the lanes' last steps, written straight into the chunk's
+        buffers (row Q takes the writes of lanes with nothing to save)."""
+
+        def pending(k):
+            return active & pool["keep"] & (k < T) & (ts[jnp.minimum(k, T - 1)] <= pool["last"][1])
+
+        def save(carry):
+            k, out_ts, out_ys = carry
+            now = pending(k)
+            t = ts[jnp.minimum(k, T - 1)]
+            rows = jnp.where(now, pool["e"], Q)
+            out_ts = out_ts.at[rows, k].set(t)
+            out_ys = out_ys.at[rows, k].set(jax.vmap(interpolate)(pool["last"], t))
+            return k + now.astype(jnp.int32), out_ts, out_ys
+
+        k, out_ts, out_ys = jax.lax.while_loop(
+            lambda c: jnp.any(pending(c[0])), save, (pool["k"], out_ts, out_ys)
+        )
+        return dict(pool, k=k), out_ts, out_ys
+
+    def locate(lane):
+        """The event time by `root_finder` on the last step's interpolant, and the state
+        there (as `diffeqsolve` after its loop)."""
+        _, args = element(lane["e"])
+        tprev, tnext, _ = lane["last"]
+        sol = optx.root_find(
+            lambda t, _: condition(t, interpolate(lane["last"], t), args),
+            root_finder,
+            y0=tnext,
+            options=dict(lower=tprev, upper=tnext),
+            throw=False,
+        )
+        return sol.value, interpolate(lane["last"], sol.value), sol.result == optx.RESULTS.successful
+
+    def finish(lane, located):
+        """The final time, state and end code of a lane whose element has ended."""
+        t_end, y_end = lane["tprev"], lane["y"]
+        code = jnp.where(lane["failed"], ENDED_OTHERWISE, ENDED_SUCCESSFULLY)
+        # the loop's condition still held when the step budget ran out
+        unfinished = (lane["tprev"] < t1) & ~lane["failed"] & ~lane["event"]
+        code = jnp.where(unfinished, ENDED_AT_MAX_STEPS, code)
+        if condition is not None:
+            t_root, y_root, found = located
+            event = lane["event"]
+            t_end = jnp.where(event, t_root, t_end)
+            y_end = jnp.where(event, y_root, y_end)
+            code = jnp.where(event, jnp.where(found, ENDED_AT_EVENT, ENDED_OTHERWISE), code)
+        return t_end, y_end, code
+
+    def refill(carry):
+        """Record the lanes whose elements have ended and start them on the next ones."""
+        pool, ends, queued = carry
+        ended = (pool["e"] < Q) & ~jax.vmap(running)(pool)
+        located = None
+        if condition is not None:
+            located = jax.lax.cond(
+                jnp.any(ended & pool["event"]),
+                lambda: jax.vmap(locate)(pool),
+                lambda: (pool["tprev"], pool["y"], jnp.ones(ended.shape, bool)),
+            )
+        t_end, y_end, code = jax.vmap(finish)(pool, located)
+        rows = jnp.where(ended, pool["e"], Q)
+        ends = dict(
+            t=ends["t"].at[rows].set(t_end),
+            y=ends["y"].at[rows].set(y_end),
+            code=ends["code"].at[rows].set(code),
+            accepted=ends["accepted"].at[rows].set(pool["accepted"]),
+        )
+        following = queued + jnp.cumsum(ended) - 1
+        following = jnp.where(following < count, following, Q)
+        fresh = jax.vmap(start)(following)
+        fresh["e"] = following
+        return _select(ended, fresh, pool), ends, queued + jnp.sum(ended)
+
+    def body(carry):
+        pool, out_ts, out_ys, ends, queued = carry
+        active = pool["e"] < Q
+        pool = _select(active, jax.vmap(step)(pool), pool)
+        pool, out_ts, out_ys = save_outputs(pool, active, out_ts, out_ys)
+        ended = active & ~jax.vmap(running)(pool)
+        pool, ends, queued = jax.lax.cond(jnp.any(ended), refill, lambda c: c, (pool, ends, queued))
+        return pool, out_ts, out_ys, ends, queued
+
+    init = (
+        jax.vmap(start)(jnp.where(jnp.arange(W) < count, jnp.arange(W), Q)),
+        jnp.full((Q + 1, T), jnp.inf, dtype),  # row Q: where idle lanes write
+        jnp.full((Q + 1, T, D), jnp.inf, dtype),
+        dict(
+            t=jnp.zeros(Q + 1, dtype),
+            y=jnp.zeros((Q + 1, D), dtype),
+            code=jnp.zeros(Q + 1, jnp.int32),
+            accepted=jnp.zeros(Q + 1, jnp.int32),
+        ),
+        jnp.asarray(W),
+    )
+
+    def wide(carry):
+        # until the queue is empty and few enough lanes are left for the narrow pool
+        active = carry[0]["e"] < Q
+        return jnp.any(active) & ((carry[4] < count) | (jnp.sum(active) > narrow))
+
+    carry = jax.lax.while_loop(wide, body, init)
+    if narrow < W:
+        # The last, longest elements run on in a narrow pool: a wide one would step
+        # all its lanes for each of their steps.
+        keep = jnp.argsort(~(carry[0]["e"] < Q), stable=True)[:narrow]
+        carry = (jax.tree.map(lambda x: x[keep], carry[0]),) + carry[1:]
+    _, out_ts, out_ys, ends, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["e"] < Q), body, carry)
+
+    # diffeqsolve's layout: the outputs up to the final time (those after an event's
+    # root are dropped), then the final state, then inf.
+    out_ts, out_ys, t_end = out_ts[:Q], out_ys[:Q], ends["t"][:Q]
+    after = out_ts > t_end[:, None]
+    out_ts = jnp.where(after, jnp.inf, out_ts)
+    out_ys = jnp.where(after[:, :, None], jnp.inf, out_ys)
+    saved_ts = jnp.concatenate([out_ts, jnp.full((Q, 1), jnp.inf, dtype)], axis=1)
+    saved_ys = jnp.concatenate([out_ys, jnp.full((Q, 1, D), jnp.inf, dtype)], axis=1)
+    k = jnp.sum(jnp.isfinite(out_ts), axis=1)
+    rows = jnp.arange(Q)
+    saved_ts = saved_ts.at[rows, k].set(t_end)
+    saved_ys = saved_ys.at[rows, k].set(ends["y"][:Q])
+    return saved_ts, saved_ys, ends["code"][:Q], ends["accepted"][:Q]
