@@ -60,7 +60,16 @@ def _select(pred, new, old):
 
 NARROWING = 8
 """When the queue is empty and at most `lanes // NARROWING` lanes are still running, they
-move to a pool that narrow."""
+move to a pool that narrow, and the last one to a pool of one lane."""
+
+
+def _narrowings(lanes: int) -> list[int]:
+    """The widths the pool narrows to, in turn."""
+    widths = []
+    for width in (lanes // NARROWING, 1):
+        if 1 <= width < (widths[-1] if widths else lanes):
+            widths.append(width)
+    return widths
 
 
 def _zeros(shape):
@@ -104,7 +113,7 @@ def integrate_pool(
       the rest is padding whose outputs are left unset.
     - `lanes`: elements integrated at once (1 ≤ lanes ≤ Q). Put the costliest elements
       first: lanes are refilled in queue order, and the last elements to end finish in
-      a pool of `lanes // NARROWING` lanes.
+      a pool of `lanes // NARROWING` lanes, the very last in a pool of one.
 
     **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
     num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
@@ -114,7 +123,6 @@ def integrate_pool(
     T = ts.shape[0]
     W = lanes
     count = Q if count is None else count
-    narrow = max(1, lanes // NARROWING)
     term = diffrax.ODETerm(vector_field)
     order = solver.error_order(term)
     floor = _clip_floor(t1)
@@ -217,54 +225,44 @@ def integrate_pool(
         )
         return dict(pool, k=k), out_ts, out_ys
 
-    def locate(lane):
-        """The event time by `root_finder` on the last step's interpolant, and the state
-        there (as `diffeqsolve` after its loop)."""
-        _, args = element(lane["e"])
-        tprev, tnext, _ = lane["last"]
+    def locate(e, last):
+        """The event time of element e by `root_finder` on the interpolant of its last
+        step, and the state there (as `diffeqsolve` after its loop)."""
+        _, args = element(e)
+        tprev, tnext, _ = last
         sol = optx.root_find(
-            lambda t, _: condition(t, interpolate(lane["last"], t), args),
+            lambda t, _: condition(t, interpolate(last, t), args),
             root_finder,
             y0=tnext,
             options=dict(lower=tprev, upper=tnext),
             throw=False,
         )
-        return sol.value, interpolate(lane["last"], sol.value), sol.result == optx.RESULTS.successful
+        return sol.value, interpolate(last, sol.value), sol.result == optx.RESULTS.successful
 
-    def finish(lane, located):
-        """The final time, state and end code of a lane whose element has ended."""
-        t_end, y_end = lane["tprev"], lane["y"]
+    def finish(lane):
+        """The final time, state and end code of a lane whose element has ended (an
+        event is located after the loop)."""
         code = jnp.where(lane["failed"], ENDED_OTHERWISE, ENDED_SUCCESSFULLY)
         # the loop's condition still held when the step budget ran out
         unfinished = (lane["tprev"] < t1) & ~lane["failed"] & ~lane["event"]
         code = jnp.where(unfinished, ENDED_AT_MAX_STEPS, code)
-        if condition is not None:
-            t_root, y_root, found = located
-            event = lane["event"]
-            t_end = jnp.where(event, t_root, t_end)
-            y_end = jnp.where(event, y_root, y_end)
-            code = jnp.where(event, jnp.where(found, ENDED_AT_EVENT, ENDED_OTHERWISE), code)
-        return t_end, y_end, code
+        return lane["tprev"], lane["y"], jnp.where(lane["event"], ENDED_AT_EVENT, code)
 
     def refill(carry):
         """Record the lanes whose elements have ended and start them on the next ones."""
         pool, ends, queued = carry
         ended = (pool["e"] < Q) & ~jax.vmap(running)(pool)
-        located = None
-        if condition is not None:
-            located = jax.lax.cond(
-                jnp.any(ended & pool["event"]),
-                lambda: jax.vmap(locate)(pool),
-                lambda: (pool["tprev"], pool["y"], jnp.ones(ended.shape, bool)),
-            )
-        t_end, y_end, code = jax.vmap(finish)(pool, located)
+        t_end, y_end, code = jax.vmap(finish)(pool)
         rows = jnp.where(ended, pool["e"], Q)
         ends = dict(
+            ends,
             t=ends["t"].at[rows].set(t_end),
             y=ends["y"].at[rows].set(y_end),
             code=ends["code"].at[rows].set(code),
             accepted=ends["accepted"].at[rows].set(pool["accepted"]),
         )
+        if condition is not None:
+            ends["last"] = jax.tree.map(lambda b, x: b.at[rows].set(x), ends["last"], pool["last"])
         following = queued + jnp.cumsum(ended) - 1
         following = jnp.where(following < count, following, Q)
         fresh = jax.vmap(start)(following)
@@ -280,35 +278,46 @@ def integrate_pool(
         pool, ends, queued = jax.lax.cond(jnp.any(ended), refill, lambda c: c, (pool, ends, queued))
         return pool, out_ts, out_ys, ends, queued
 
-    init = (
-        jax.vmap(start)(jnp.where(jnp.arange(W) < count, jnp.arange(W), Q)),
-        jnp.full((Q + 1, T), jnp.inf, dtype),  # row Q: where idle lanes write
-        jnp.full((Q + 1, T, D), jnp.inf, dtype),
-        dict(
-            t=jnp.zeros(Q + 1, dtype),
-            y=jnp.zeros((Q + 1, D), dtype),
-            code=jnp.zeros(Q + 1, jnp.int32),
-            accepted=jnp.zeros(Q + 1, jnp.int32),
-        ),
-        jnp.asarray(W),
+    pool = jax.vmap(start)(jnp.where(jnp.arange(W) < count, jnp.arange(W), Q))
+    ends = dict(
+        t=jnp.zeros(Q + 1, dtype),
+        y=jnp.zeros((Q + 1, D), dtype),
+        code=jnp.zeros(Q + 1, jnp.int32),
+        accepted=jnp.zeros(Q + 1, jnp.int32),
     )
+    if condition is not None:
+        ends["last"] = jax.tree.map(lambda x: jnp.zeros((Q + 1,) + x.shape[1:], x.dtype), pool["last"])
+    outputs = (jnp.full((Q + 1, T), jnp.inf, dtype), jnp.full((Q + 1, T, D), jnp.inf, dtype))  # row Q: idle
+    carry = (pool, *outputs, ends, jnp.asarray(W))
+    for width in _narrowings(W):
+        # until the queue is empty and at most `width` lanes still run; they move on
+        # to a pool that narrow (a wide one would step all its lanes for each of their
+        # steps)
 
-    def wide(carry):
-        # until the queue is empty and few enough lanes are left for the narrow pool
-        active = carry[0]["e"] < Q
-        return jnp.any(active) & ((carry[4] < count) | (jnp.sum(active) > narrow))
+        def wide(carry, width=width):
+            active = carry[0]["e"] < Q
+            return jnp.any(active) & ((carry[4] < count) | (jnp.sum(active) > width))
 
-    carry = jax.lax.while_loop(wide, body, init)
-    if narrow < W:
-        # The last, longest elements run on in a narrow pool: a wide one would step
-        # all its lanes for each of their steps.
-        keep = jnp.argsort(~(carry[0]["e"] < Q), stable=True)[:narrow]
+        carry = jax.lax.while_loop(wide, body, carry)
+        keep = jnp.argsort(~(carry[0]["e"] < Q), stable=True)[:width]
         carry = (jax.tree.map(lambda x: x[keep], carry[0]),) + carry[1:]
     _, out_ts, out_ys, ends, _ = jax.lax.while_loop(lambda c: jnp.any(c[0]["e"] < Q), body, carry)
+    t_end, y_end, code = ends["t"][:Q], ends["y"][:Q], ends["code"][:Q]
+    if condition is not None:
+        hit = code == ENDED_AT_EVENT
+        last = jax.tree.map(lambda x: x[:Q], ends["last"])
+        t_root, y_root, found = jax.lax.cond(
+            jnp.any(hit),
+            lambda: jax.vmap(locate)(jnp.arange(Q), last),
+            lambda: (t_end, y_end, jnp.ones(Q, bool)),
+        )
+        t_end = jnp.where(hit, t_root, t_end)
+        y_end = jnp.where(hit[:, None], y_root, y_end)
+        code = jnp.where(hit & ~found, ENDED_OTHERWISE, code)
 
     # diffeqsolve's layout: the outputs up to the final time (those after an event's
     # root are dropped), then the final state, then inf.
-    out_ts, out_ys, t_end = out_ts[:Q], out_ys[:Q], ends["t"][:Q]
+    out_ts, out_ys = out_ts[:Q], out_ys[:Q]
     after = out_ts > t_end[:, None]
     out_ts = jnp.where(after, jnp.inf, out_ts)
     out_ys = jnp.where(after[:, :, None], jnp.inf, out_ys)
@@ -317,5 +326,5 @@ def integrate_pool(
     k = jnp.sum(jnp.isfinite(out_ts), axis=1)
     rows = jnp.arange(Q)
     saved_ts = saved_ts.at[rows, k].set(t_end)
-    saved_ys = saved_ys.at[rows, k].set(ends["y"][:Q])
-    return saved_ts, saved_ys, ends["code"][:Q], ends["accepted"][:Q]
+    saved_ys = saved_ys.at[rows, k].set(y_end)
+    return saved_ts, saved_ys, code, ends["accepted"][:Q]
