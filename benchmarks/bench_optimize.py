@@ -8,9 +8,11 @@ Each figure is printed next to its reference as a ratio.
 """
 
 import argparse
+import dataclasses
 import platform
 import time
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -18,18 +20,23 @@ import numpy as np
 import scipy.optimize
 
 import jaxsnake  # noqa: F401  (float64)
-from jaxsnake.optimize import GaitProblem
 from jaxsnake.optimize import _tasks as tasks
 
 
-def _best_time(fn, *args, repeat=20):
-    jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
+def _interleaved_medians(fns, *args, rounds=15, repeat=5):
+    """Median wall time of each of `fns` (name -> compiled function), measured in
+    interleaved rounds (`repeat` calls of each per round), so that a change in the load of
+    this shared machine falls on every figure alike."""
+    for fn in fns.values():
         jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+    times = {name: [] for name in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            for _ in range(repeat):
+                t = time.perf_counter()
+                jax.block_until_ready(fn(*args))
+                times[name].append(time.perf_counter() - t)
+    return {name: float(np.median(ts)) for name, ts in times.items()}
 
 
 def _memory(fn, *args):
@@ -41,44 +48,48 @@ def _memory(fn, *args):
 
 
 def gradient_cost(problem):
-    def x_final(a):
-        return problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+    """Times of x(4π) (forward), value+gradient (reverse mode) and value+jacfwd (forward mode)
+    at a = (1.2, 0.6, 0.3), side by side.
 
-    forward_problem = GaitProblem(
-        problem.system,
-        problem.q0,
-        problem.qdot0,
-        t1=problem.t1,
-        ts=problem.ts,
-        model=problem.model,
-        inputs=problem.inputs,
-        rtol=problem.rtol,
-        atol=problem.atol,
-        max_steps=problem.max_steps,
-        mode="forward",
-    )
+    The problem's solver (`UnrolledRungeKutta`, Tsit5) is compared against the same problem
+    with diffrax's own `diffrax.Tsit5()` (the same method and steps, stages in a while
+    loop): each ratio divides by the faster of the two forward simulations, so a slower
+    forward reference cannot flatter it."""
+    stock = dataclasses.replace(problem, solver=diffrax.Tsit5())
 
-    def x_final_forward(a):
-        return forward_problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+    def x_final_of(p):
+        return lambda a: p.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+
+    x_final, x_final_stock = x_final_of(problem), x_final_of(stock)
+    x_final_forward = x_final_of(dataclasses.replace(problem, mode="forward"))
 
     def value_and_jacfwd(a):
         return x_final_forward(a), jax.jacfwd(x_final_forward)(a)
 
     a = jnp.array([1.2, 0.6, 0.3])
-    fwd, grad = jax.jit(x_final), jax.jit(jax.value_and_grad(x_final))
-    jvp_grad = jax.jit(value_and_jacfwd)
-    t_f, t_g, t_j = _best_time(fwd, a), _best_time(grad, a), _best_time(jvp_grad, a)
-    m_f, m_g = _memory(x_final, a), _memory(jax.value_and_grad(x_final), a)
-    m_j = _memory(value_and_jacfwd, a)
+    t = _interleaved_medians(
+        dict(
+            forward=jax.jit(x_final),
+            forward_stock=jax.jit(x_final_stock),
+            gradient=jax.jit(jax.value_and_grad(x_final)),
+            gradient_stock=jax.jit(jax.value_and_grad(x_final_stock)),
+            jacfwd=jax.jit(value_and_jacfwd),
+        ),
+        a,
+    )
+    reference = min(t["forward"], t["forward_stock"])
     return dict(
-        forward_s=t_f,
-        gradient_s=t_g,
-        ratio=t_g / t_f,
-        forward_bytes=m_f,
-        gradient_bytes=m_g,
-        jacfwd_s=t_j,
-        jacfwd_ratio=t_j / t_f,
-        jacfwd_bytes=m_j,
+        forward_s=t["forward"],
+        forward_stock_s=t["forward_stock"],
+        gradient_s=t["gradient"],
+        ratio=t["gradient"] / reference,
+        gradient_stock_s=t["gradient_stock"],
+        stock_ratio=t["gradient_stock"] / t["forward_stock"],
+        forward_bytes=_memory(x_final, a),
+        gradient_bytes=_memory(jax.value_and_grad(x_final), a),
+        jacfwd_s=t["jacfwd"],
+        jacfwd_ratio=t["jacfwd"] / reference,
+        jacfwd_bytes=_memory(value_and_jacfwd, a),
     )
 
 
@@ -137,8 +148,10 @@ def main():
     g = gradient_cost(problem)
     print("\n## cost of one gradient (drive loss x(4π), 3 parameters, reverse mode)")
     print(
-        f"forward {g['forward_s'] * 1e3:.2f} ms, value+gradient {g['gradient_s'] * 1e3:.2f} ms: "
-        f"ratio {g['ratio']:.2f}x (target <= 5x)"
+        f"forward {g['forward_s'] * 1e3:.2f} ms (diffrax.Tsit5: {g['forward_stock_s'] * 1e3:.2f} ms), "
+        f"value+gradient {g['gradient_s'] * 1e3:.2f} ms: ratio {g['ratio']:.2f}x to the faster forward "
+        f"(target <= 5x); with diffrax.Tsit5 {g['gradient_stock_s'] * 1e3:.2f} ms, "
+        f"ratio {g['stock_ratio']:.2f}x"
     )
     print(
         f"memory (XLA buffers): forward {g['forward_bytes'] / 1e6:.2f} MB, "

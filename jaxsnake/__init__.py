@@ -16,6 +16,7 @@ from . import mechanics as mechanics
 from . import systems as systems
 from ._simulate import project_velocities as project_velocities
 from ._simulate import simulate as simulate
+from ._solvers import UnrolledRungeKutta as UnrolledRungeKutta
 from ._trajectory import STATUS_NAMES as STATUS_NAMES
 from ._trajectory import Trajectory as Trajectory
 from .inputs import AbstractInput as AbstractInput

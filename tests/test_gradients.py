@@ -5,6 +5,9 @@ loss, evaluated by forward simulation at tight tolerances (rtol = atol = 1e-12, 
 difference quotient's noise ~1e-12/h stays far below the 1e-5 tolerance).
 """
 
+import dataclasses
+
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -13,6 +16,7 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import jaxsnake as js
+from jaxsnake import UnrolledRungeKutta
 from jaxsnake.optimize import (
     Displacement,
     EarlyStopPenalty,
@@ -209,3 +213,30 @@ def test_step_limit_gives_finite_masked_loss_and_gradient():
     (_, full), _ = _evaluate(reference, objective, (gait, params, q0, qdot0))
     assert full.status_name == "success"
     np.testing.assert_allclose(np.asarray(traj.q_final), np.asarray(full.q_final), atol=1e-7)
+
+
+@pytest.mark.parametrize("method", ["Tsit5", "Dopri8"])
+def test_unrolled_runge_kutta_reproduces_the_diffrax_solver(method):
+    """`UnrolledRungeKutta(method)` (the `GaitProblem` default with Tsit5) only reorganises
+    the computation of diffrax's solver: same tableau, error estimate and dense output.
+    Oracle: diffrax's own `method` on the same problem: the same number of accepted steps,
+    outputs and final state to round-off (1e-12), and for Tsit5 (FSAL; Dopri8 covers the
+    non-FSAL path) the same reverse-mode gradient to 1e-9."""
+    problem, gait, params, q0, qdot0 = _nonholonomic_shape_case()
+    stock = diffrax.Tsit5() if method == "Tsit5" else diffrax.Dopri8()
+    unrolled = dataclasses.replace(problem, solver=UnrolledRungeKutta(stock))
+    reference = dataclasses.replace(problem, solver=stock)
+    objective = _objective(False)
+    x = (gait, params, q0, qdot0)
+    if method == "Tsit5":
+        (value, traj), grad = _evaluate(unrolled, objective, x)
+        (value_ref, traj_ref), grad_ref = _evaluate(reference, objective, x)
+        np.testing.assert_allclose(float(value), float(value_ref), rtol=1e-12)
+        np.testing.assert_allclose(ravel_pytree(grad)[0], ravel_pytree(grad_ref)[0], rtol=1e-9, atol=1e-12)
+    else:
+        run = eqx.filter_jit(lambda p, g: p.simulate(g))
+        traj, traj_ref = run(unrolled, gait), run(reference, gait)
+    assert traj.status_name == traj_ref.status_name == "success"
+    assert int(traj.num_steps) == int(traj_ref.num_steps)
+    np.testing.assert_allclose(np.asarray(traj.q), np.asarray(traj_ref.q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(traj.q_final), np.asarray(traj_ref.q_final), rtol=1e-12, atol=1e-12)

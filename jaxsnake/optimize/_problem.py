@@ -6,6 +6,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._simulate import simulate
+from .._solvers import UnrolledRungeKutta
 from .._trajectory import Trajectory
 from ..inputs import AbstractSignal, PrescribedShape, Torque
 from ..systems import AbstractSystem, Snakeboard, SnakeboardParams
@@ -28,6 +29,9 @@ class GaitProblem(eqx.Module):
       is read as torques on ψ, φ [N·m], `Torque`);
     - `rtol`, `atol`, `max_steps`: integration settings (`max_steps` bounds the
       checkpointed adjoint's memory);
+    - `solver`: a diffrax solver, default `UnrolledRungeKutta()` (Tsit5 with unrolled
+      stages: `simulate`'s default method, computed in fewer, fused kernels; it makes a
+      reverse-mode gradient about a third cheaper);
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters).
@@ -46,6 +50,7 @@ class GaitProblem(eqx.Module):
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     mode: str = eqx.field(static=True)
+    solver: diffrax.AbstractSolver = eqx.field(static=True)
 
     def __init__(
         self,
@@ -61,6 +66,7 @@ class GaitProblem(eqx.Module):
         atol: float = 1e-8,
         max_steps: int = 4096,
         mode: str = "reverse",
+        solver: diffrax.AbstractSolver | None = None,
     ):
         if model not in ("extended", "nonholonomic"):
             raise ValueError(f"model must be 'extended' or 'nonholonomic', got {model!r}")
@@ -84,6 +90,7 @@ class GaitProblem(eqx.Module):
         self.atol = float(atol)
         self.max_steps = int(max_steps)
         self.mode = mode
+        self.solver = UnrolledRungeKutta() if solver is None else solver
 
     def input_of(self, gait: AbstractSignal):
         """The simulation input for a gait signal."""
@@ -114,5 +121,6 @@ class GaitProblem(eqx.Module):
             rtol=self.rtol,
             atol=self.atol,
             max_steps=self.max_steps,
+            solver=self.solver,
             adjoint=adjoint,
         )
