@@ -121,7 +121,7 @@ def _timed(fn):
 
 
 def run(
-    quick: bool = False, chunk_size: int = 1024, lanes: int = 16, scipy_every: int | None = None
+    quick: bool = False, chunk_size: int = 1024, lanes: int = 32, scipy_every: int | None = None
 ) -> list[dict]:
     """The figures of this benchmark, each next to its reference where there is one."""
     warnings.simplefilter("ignore", js.PhysicalityWarning)
@@ -130,10 +130,13 @@ def run(
     params, q0, qdot0 = initial_conditions(n)
     ts = jnp.linspace(0.0, T1, NUM_OUT)
     # Dopri8 needs ~3.5x fewer steps than Tsit5 at 1e-8 (median 112 vs 387 here): measured
-    # 1.24x the Tsit5 batch throughput, end states equal to 6e-7.
+    # 1.24x the Tsit5 batch throughput, end states equal to 6e-7. Its stages unrolled
+    # (js.UnrolledRungeKutta, the same method in fewer XLA kernels): 1.17x again, for a
+    # compile about twice as long.
     kw = dict(
-        t1=T1, ts=ts, rtol=TOL, atol=TOL, max_steps=MAX_STEPS, linear_solver="schur", solver=diffrax.Dopri8()
-    )
+        t1=T1, ts=ts, rtol=TOL, atol=TOL, max_steps=MAX_STEPS, linear_solver="schur",
+        solver=js.UnrolledRungeKutta(diffrax.Dopri8()),
+    )  # fmt: skip
     ndev = len(jax.devices())
     rows = []
 
@@ -216,7 +219,7 @@ def run(
         scipy_rhs_evaluations=int(sum(nfev for _, nfev in scipy_runs)),
         chunk_size=chunk_size,
         lanes=lanes,
-        solver="Dopri8 (diffrax), linear_solver='schur', cost_hint='speed'",
+        solver="UnrolledRungeKutta(Dopri8), linear_solver='schur', cost_hint='speed', pool of lanes",
     )
     for row in rows:
         row["benchmark"] = "batch"
@@ -228,7 +231,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="256 trajectories instead of 1024")
     parser.add_argument("--chunk-size", type=int, default=1024)
-    parser.add_argument("--lanes", type=int, default=16, help="lanes of each device's pool")
+    parser.add_argument("--lanes", type=int, default=32, help="lanes of each device's pool")
     parser.add_argument("--scipy-every", type=int, default=None, help="time SciPy on every k-th condition")
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
     args = parser.parse_args(argv)

@@ -56,7 +56,7 @@ DEFAULT_CHUNK_SIZE = 1024
 """Trajectories per chunk when `chunk_size` is not given (rounded up to a multiple of
 the number of devices)."""
 
-DEFAULT_LANES = 16
+DEFAULT_LANES = 32
 """Elements each device integrates at once (its pool's lanes, see `integrate_pool`)."""
 
 _AXIS = "batch"
