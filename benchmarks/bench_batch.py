@@ -176,7 +176,9 @@ def run(
     end_max = float(np.max(ends)) if ends else float("nan")
 
     # One trajectory after compilation: `simulate`, and a batch of one.
-    single_kw = {k: v for k, v in kw.items()}
+    # what `simulate` of one board costs with the stock Dopri8 (the unrolled stages pay
+    # off in batches; for one trajectory they run slower on this CPU)
+    single_kw = dict(kw, solver=diffrax.Dopri8())
     _, t_single_compile = _timed(lambda: js.simulate(params, q0[0], qdot0[0], **single_kw).q)
     _, t_single = _timed(lambda: js.simulate(params, q0[1], qdot0[1], **single_kw).q)
 
@@ -194,7 +196,7 @@ def run(
              reference_name=f"scipy loop ({len(subset)} timed, scaled)", better="lower"),
         dict(figure="compile time of the first batch call (first - compiled)", value=t_first - t_batch,
              unit="s", reference=None, reference_name="", better="lower"),
-        dict(figure="single trajectory latency (simulate, compiled)", value=t_single, unit="s",
+        dict(figure="single trajectory latency (simulate, Dopri8, compiled)", value=t_single, unit="s",
              reference=t_scipy / len(subset), reference_name="scipy, mean per trajectory", better="lower"),
         dict(figure="single trajectory, first call (compile)", value=t_single_compile, unit="s",
              reference=None, reference_name="", better="lower"),

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-import jaxsnake  # noqa: F401  (float64)
+import jaxsnake as js
 from jaxsnake.optimize import _tasks as tasks
 
 
@@ -51,11 +51,12 @@ def gradient_cost(problem):
     """Times of x(4π) (forward), value+gradient (reverse mode) and value+jacfwd (forward mode)
     at a = (1.2, 0.6, 0.3), side by side.
 
-    The problem's solver (`UnrolledRungeKutta`, Tsit5) is compared against the same problem
-    with diffrax's own `diffrax.Tsit5()` (the same method and steps, stages in a while
-    loop): each ratio divides by the faster of the two forward simulations, so a slower
-    forward reference cannot flatter it."""
+    The problem with `UnrolledRungeKutta()` (Tsit5, stages unrolled) is compared against the
+    same problem with diffrax's own `diffrax.Tsit5()` (`GaitProblem`'s default: the same
+    method and steps, stages in a while loop): each ratio divides by the faster of the two
+    forward simulations, so a slower forward reference cannot flatter it."""
     stock = dataclasses.replace(problem, solver=diffrax.Tsit5())
+    problem = dataclasses.replace(problem, solver=js.UnrolledRungeKutta())
 
     def x_final_of(p):
         return lambda a: p.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]

@@ -217,7 +217,7 @@ def test_step_limit_gives_finite_masked_loss_and_gradient():
 
 @pytest.mark.parametrize("method", ["Tsit5", "Dopri8"])
 def test_unrolled_runge_kutta_reproduces_the_diffrax_solver(method):
-    """`UnrolledRungeKutta(method)` (the `GaitProblem` default with Tsit5) only reorganises
+    """`UnrolledRungeKutta(method)` (the cheaper gradient of `GaitProblem(solver=...)`) only reorganises
     the computation of diffrax's solver: same tableau, error estimate and dense output.
     Oracle: diffrax's own `method` on the same problem: the same number of accepted steps,
     outputs and final state to round-off (1e-12), and for Tsit5 (FSAL; Dopri8 covers the

@@ -6,7 +6,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._simulate import simulate
-from .._solvers import UnrolledRungeKutta
 from .._trajectory import Trajectory
 from ..inputs import AbstractSignal, PrescribedShape, Torque
 from ..systems import AbstractSystem, Snakeboard, SnakeboardParams
@@ -29,9 +28,10 @@ class GaitProblem(eqx.Module):
       is read as torques on ψ, φ [N·m], `Torque`);
     - `rtol`, `atol`, `max_steps`: integration settings (`max_steps` bounds the
       checkpointed adjoint's memory);
-    - `solver`: a diffrax solver, default `UnrolledRungeKutta()` (Tsit5 with unrolled
-      stages: `simulate`'s default method, computed in fewer, fused kernels; it makes a
-      reverse-mode gradient about a third cheaper);
+    - `solver`: a diffrax solver, default `diffrax.Tsit5()`. `jaxsnake.UnrolledRungeKutta()`
+      (the same method with its stages unrolled) makes each reverse-mode gradient about a
+      third cheaper (gradient/forward 3.5–4.1× instead of 5.8×) for a compile 1.7× as long
+      (17 s instead of 10 s here): worth it for long optimisations;
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters).
@@ -90,7 +90,7 @@ class GaitProblem(eqx.Module):
         self.atol = float(atol)
         self.max_steps = int(max_steps)
         self.mode = mode
-        self.solver = UnrolledRungeKutta() if solver is None else solver
+        self.solver = diffrax.Tsit5() if solver is None else solver
 
     def input_of(self, gait: AbstractSignal):
         """The simulation input for a gait signal."""
