@@ -131,8 +131,9 @@ def simulate(
       reported).
     - `solver`, `stepsize_controller`, `adjoint`, `dt0`, `max_steps`, `progress_meter`:
       passed to `diffrax.diffeqsolve`; defaults Tsit5 and a PID controller at
-      `rtol` = `atol` = 1e-10.
-    - `stop_at_singularity`: stop, by a diffrax event located by Newton's method, where
+      `rtol` = `atol` = 1e-10, and for `dt0` the controller's initial-step selection
+      (`_pool.initial_step`).
+    - `stop_at_singularity`: stop, by a diffrax event located by bisection, where
       the constraints lose rank or the system matrix (2.27) becomes singular.
     - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`) or `"schur"`: the
       saddle-point matrices [[M, C], [A, 0]] solved by the Schur complement in

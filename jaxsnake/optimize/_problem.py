@@ -30,7 +30,7 @@ class GaitProblem(eqx.Module):
       checkpointed adjoint's memory);
     - `solver`: a diffrax solver, default `diffrax.Tsit5()`. `jaxsnake.UnrolledRungeKutta()`
       (the same method with its stages unrolled) makes each reverse-mode gradient about a
-      third cheaper (gradient/forward 3.5–4.1× instead of 5.8×) for a compile 1.7× as long
+      third cheaper (gradient/forward 3.0–4.1× instead of 5.1–5.8×) for a compile 1.7× as long
       (17 s instead of 10 s here): worth it for long optimisations;
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
