@@ -250,8 +250,7 @@ def integrate_pool(
 
     def refill(carry):
         """Record the lanes whose elements have ended and start them on the next ones."""
-        pool, ends, queued = carry
-        ended = (pool["e"] < Q) & ~jax.vmap(running)(pool)
+        pool, ends, queued, ended = carry
         t_end, y_end, code = jax.vmap(finish)(pool)
         rows = jnp.where(ended, pool["e"], Q)
         ends = dict(
@@ -275,7 +274,8 @@ def integrate_pool(
         pool = _select(active, jax.vmap(step)(pool), pool)
         pool, out_ts, out_ys = save_outputs(pool, active, out_ts, out_ys)
         ended = active & ~jax.vmap(running)(pool)
-        pool, ends, queued = jax.lax.cond(jnp.any(ended), refill, lambda c: c, (pool, ends, queued))
+        carry = (pool, ends, queued, ended)
+        pool, ends, queued = jax.lax.cond(jnp.any(ended), refill, lambda c: c[:3], carry)
         return pool, out_ts, out_ys, ends, queued
 
     pool = jax.vmap(start)(jnp.where(jnp.arange(W) < count, jnp.arange(W), Q))
