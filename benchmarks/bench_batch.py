@@ -24,7 +24,6 @@ if "jax" not in sys.modules:
     os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
 import time  # noqa: E402
@@ -34,6 +33,7 @@ import diffrax  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from _harness import report, timed  # noqa: E402
 
 import jaxsnake as js  # noqa: E402
 
@@ -113,13 +113,6 @@ def initial_conditions(n: int, seed: int = 0):
     return params, np.asarray(q0), np.asarray(qdot0)
 
 
-def _timed(fn):
-    t = time.perf_counter()
-    out = fn()
-    jax.block_until_ready(out)
-    return out, time.perf_counter() - t
-
-
 def run(
     quick: bool = False, chunk_size: int = 1024, lanes: int = 32, scipy_every: int | None = None
 ) -> list[dict]:
@@ -154,12 +147,12 @@ def run(
             **extra,
         )
 
-    first, t_first = _timed(batch)
-    traj, t_batch = _timed(batch)
-    _timed(lambda: batch(devices=jax.devices()[:1]))  # compile for the one-device mesh
-    _, t_batch_1dev = _timed(lambda: batch(devices=jax.devices()[:1]))
-    _, t_noevent = _timed(lambda: batch(stop_at_singularity=False))
-    _, t_noevent = _timed(lambda: batch(stop_at_singularity=False))
+    first, t_first = timed(batch)
+    traj, t_batch = timed(batch)
+    timed(lambda: batch(devices=jax.devices()[:1]))  # compile for the one-device mesh
+    _, t_batch_1dev = timed(lambda: batch(devices=jax.devices()[:1]))
+    _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
+    _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
     status = np.bincount(np.asarray(traj.status), minlength=5)
     steps = np.asarray(traj.num_steps)
 
@@ -179,8 +172,8 @@ def run(
     # what `simulate` of one board costs with the stock Dopri8 (the unrolled stages pay
     # off in batches; for one trajectory they run slower on this CPU)
     single_kw = dict(kw, solver=diffrax.Dopri8())
-    _, t_single_compile = _timed(lambda: js.simulate(params, q0[0], qdot0[0], **single_kw).q)
-    _, t_single = _timed(lambda: js.simulate(params, q0[1], qdot0[1], **single_kw).q)
+    _, t_single_compile = timed(lambda: js.simulate(params, q0[0], qdot0[0], **single_kw).q)
+    _, t_single = timed(lambda: js.simulate(params, q0[1], qdot0[1], **single_kw).q)
 
     maxrss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     machine = f"{platform.machine()}, {os.cpu_count()} cores, {ndev} JAX CPU devices, {jax.default_backend()}"
@@ -238,12 +231,7 @@ def main(argv=None):
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
     args = parser.parse_args(argv)
     rows = run(quick=args.quick, chunk_size=args.chunk_size, lanes=args.lanes, scipy_every=args.scipy_every)
-    if args.json:
-        print(json.dumps(rows))
-    else:
-        from jaxsnake.cli._bench import format_rows
-
-        print(format_rows("batch", rows))
+    report("batch", rows, args.json)
 
 
 if __name__ == "__main__":

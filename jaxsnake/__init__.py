@@ -3,6 +3,12 @@
 Importing jaxsnake switches JAX to float64 (`jax_enable_x64`), which diffrax needs at
 tolerances below about 1e-7. To stay in float32, set the environment variable
 `JAXSNAKE_FLOAT32=1` before the import (and loosen `rtol`/`atol` to about 1e-6).
+
+The layers, each a subpackage, data flowing one way: `mechanics` (L → equations, by
+autodiff) → `inputs` (controls and gaits) and `systems` (L, constraint one-forms,
+presets) → `simulation` (the checked problem, diffrax, batches) → `optimize` and
+`analysis` → `plotting`, `thesis`, `cli`. The public API is re-exported below, grouped by
+concept.
 """
 
 import os as _os
@@ -12,13 +18,25 @@ import jax as _jax
 if _os.environ.get("JAXSNAKE_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
+__version__ = "0.1.0"
+
+# isort: off
 from . import mechanics as mechanics
 from . import systems as systems
-from ._simulate import project_velocities as project_velocities
-from ._simulate import simulate as simulate
-from ._solvers import UnrolledRungeKutta as UnrolledRungeKutta
-from ._trajectory import STATUS_NAMES as STATUS_NAMES
-from ._trajectory import Trajectory as Trajectory
+from . import inputs as inputs
+from . import simulation as simulation
+from . import analysis as analysis
+from . import optimize as optimize
+
+# isort: on
+
+# --- systems ---
+# --- analysis ---
+from .analysis import accessibility_rank as accessibility_rank
+from .analysis import kinematic_fields as kinematic_fields
+from .analysis import rank_by_depth as rank_by_depth
+
+# --- inputs: controls and gaits ---
 from .inputs import AbstractInput as AbstractInput
 from .inputs import AbstractSignal as AbstractSignal
 from .inputs import AbstractTorque as AbstractTorque
@@ -28,32 +46,9 @@ from .inputs import FourierGait as FourierGait
 from .inputs import PrescribedShape as PrescribedShape
 from .inputs import SinusoidalGait as SinusoidalGait
 from .inputs import Torque as Torque
-from .systems import AbstractSystem as AbstractSystem
-from .systems import Heisenberg as Heisenberg
-from .systems import PhysicalityWarning as PhysicalityWarning
-from .systems import RollingDisk as RollingDisk
-from .systems import Snakeboard as Snakeboard
-from .systems import SnakeboardParams as SnakeboardParams
-from .systems import extended_lagrangian as extended_lagrangian
-from .systems import initial_state_from_momenta as initial_state_from_momenta
-
-__version__ = "0.1.0"
-
-# --- controls, gaits, controllability (issue 3) ---
-# isort: split
-from . import controllability as controllability
-from .controllability import accessibility_rank as accessibility_rank
-from .controllability import kinematic_fields as kinematic_fields
-from .controllability import rank_by_depth as rank_by_depth
 from .inputs import signal_derivatives as signal_derivatives
 
-# isort: split
-
-# --- batch simulation, sharding, optimisation (issue 4) ---
-from ._batch import simulate_batch as simulate_batch
-
-# isort: split
-from . import optimize as optimize
+# --- optimisation ---
 from .optimize import Box as Box
 from .optimize import GaitProblem as GaitProblem
 from .optimize import History as History
@@ -61,3 +56,30 @@ from .optimize import OptimizationResult as OptimizationResult
 from .optimize import load_result as load_result
 from .optimize import optimize_gait as optimize_gait
 from .optimize import optimize_gait_constrained as optimize_gait_constrained
+
+# --- simulation ---
+from .simulation import STATUS_NAMES as STATUS_NAMES
+from .simulation import SimulationOptions as SimulationOptions
+from .simulation import SimulationProblem as SimulationProblem
+from .simulation import Trajectory as Trajectory
+from .simulation import UnrolledRungeKutta as UnrolledRungeKutta
+from .simulation import simulate as simulate
+from .simulation import simulate_batch as simulate_batch
+from .systems import AbstractSystem as AbstractSystem
+from .systems import ChaplyginSleigh as ChaplyginSleigh
+from .systems import Heisenberg as Heisenberg
+from .systems import PhysicalityWarning as PhysicalityWarning
+from .systems import RollingDisk as RollingDisk
+from .systems import Snakeboard as Snakeboard
+from .systems import SnakeboardParams as SnakeboardParams
+from .systems import drive_gait as drive_gait
+from .systems import extended_lagrangian as extended_lagrangian
+from .systems import initial_state_from_momenta as initial_state_from_momenta
+from .systems import park_gait as park_gait
+from .systems import project_velocities as project_velocities
+from .systems import rotate_gait as rotate_gait
+
+# The former module `jaxsnake.controllability` (now part of `jaxsnake.analysis`).
+controllability = analysis
+
+# --- plotting: `jaxsnake.plotting` (matplotlib; imported on use, nothing depends on it) ---

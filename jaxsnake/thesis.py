@@ -18,8 +18,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._simulate import simulate
-from ._trajectory import Trajectory
+from .simulation import Trajectory, simulate
 from .systems import SnakeboardParams, initial_state_from_momenta
 
 LAGRANGIAN_COLUMNS = ("t", "x", "y", "theta", "psi", "phi", "lambda1", "lambda2")

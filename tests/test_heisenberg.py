@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import jaxsnake as js
-from jaxsnake._dynamics import Dynamics
 from jaxsnake.mechanics import lagrange_dalembert
+from jaxsnake.simulation import Dynamics
 
 SYSTEM = js.Heisenberg()
 RNG = np.random.default_rng(1)

@@ -32,9 +32,9 @@ def test_sinusoidal_gait_values_and_derivatives():
 def test_presets_have_the_frequency_ratios():
     """Oracle: REFERENCE.md: drive ω_ψ = ω_φ, rotate ω_ψ = 2ω_φ, park ω_ψ : ω_φ = 3 : 2."""
     for preset, ratio in (
-        (js.SinusoidalGait.drive, 1.0),
-        (js.SinusoidalGait.rotate, 2.0),
-        (js.SinusoidalGait.park, 1.5),
+        (js.drive_gait, 1.0),
+        (js.rotate_gait, 2.0),
+        (js.park_gait, 1.5),
     ):
         g = preset(omega=0.8)
         np.testing.assert_allclose(g.omega, [0.8 * ratio, 0.8], rtol=1e-15)
@@ -85,7 +85,7 @@ def test_torques_of_a_shape_motion_reproduce_it(model):
     torques (a quintic spline through the 257 samples, interpolation error ~1e-10), give
     the same motion of every coordinate to 1e-7, in both models."""
     t1 = 2 * np.pi
-    gait = js.SinusoidalGait.drive()
+    gait = js.drive_gait()
     n = 5 if model == "nonholonomic" else 7
     q0 = jnp.zeros(n)
     shape_run = _run(STUDY, q0, jnp.zeros(n), js.PrescribedShape(gait), t1, model)
@@ -110,7 +110,7 @@ def test_drive_preset_accelerates_along_the_heading():
     """Oracle: the claim of REFERENCE.md, with numbers: from rest the drive gait moves the
     board forward along its initial heading (θ = 0) with x growing like t² (constant mean
     acceleration: x(4 periods) ≈ 4 x(2 periods)), little sideways motion."""
-    traj = _preset_run(js.SinusoidalGait.drive, 4, 2 * np.pi)
+    traj = _preset_run(js.drive_gait, 4, 2 * np.pi)
     q = np.asarray(traj.q)
     x_half, x_end = q[NT // 2, 0], q[-1, 0]
     np.testing.assert_allclose([x_half, x_end], [1.756, 6.35], atol=5e-3)
@@ -121,7 +121,7 @@ def test_drive_preset_accelerates_along_the_heading():
 def test_rotate_preset_turns_nearly_in_place():
     """Oracle: REFERENCE.md's claim, with numbers: over two periods the heading turns by
     ≈ 1.01 rad while the centre stays within 0.2 m of the start (0.16 m measured)."""
-    traj = _preset_run(js.SinusoidalGait.rotate, 2, 2 * np.pi)
+    traj = _preset_run(js.rotate_gait, 2, 2 * np.pi)
     q = np.asarray(traj.q)
     np.testing.assert_allclose(q[-1, 2], 1.01, atol=5e-3)
     assert np.max(np.hypot(q[:, 0], q[:, 1])) < 0.2
@@ -131,7 +131,7 @@ def test_park_preset_moves_sideways():
     """Oracle: REFERENCE.md's claim, with numbers: after one full period (4π s) the board
     has moved ≈ 0.71 m along its left normal (+y), with x and θ back at 0 (symmetry of
     the gait, to 1e-9), and after two periods twice as far."""
-    traj = _preset_run(js.SinusoidalGait.park, 2, 4 * np.pi)
+    traj = _preset_run(js.park_gait, 2, 4 * np.pi)
     q = np.asarray(traj.q)
     mid = NT // 2
     np.testing.assert_allclose(q[mid, 1], 0.707, atol=5e-3)

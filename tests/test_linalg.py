@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import jaxsnake as js
-from jaxsnake._dynamics import Dynamics, singularity_indicators, system_matrix
 from jaxsnake.mechanics._linalg import block_det, block_solve, schur_solve, solve_pivoted
+from jaxsnake.simulation import Dynamics, singularity_indicators, system_matrix
 
 
 def thesis_matrix(theta, phi, m=3.0, r=0.5, J0=1.0, J1=1.0):
@@ -95,7 +95,7 @@ def test_schur_option_gives_the_lu_equations_of_motion():
     nonholonomic model with a prescribed shape agree to 1e-12 at a random state."""
     rng = np.random.default_rng(1)
     thesis = js.Snakeboard(js.SnakeboardParams.thesis())
-    gait = js.SinusoidalGait.drive()
+    gait = js.drive_gait()
     board = js.Snakeboard(js.SnakeboardParams.gait_study())
     y7 = jnp.asarray(rng.normal(size=14) * 0.4)
     cases = [

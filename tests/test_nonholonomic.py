@@ -86,7 +86,7 @@ def test_energy_balance_with_torques_and_with_prescribed_shape():
     and for the torques solved for a prescribed shape (drive gait)."""
     q0, qdot0 = _rolling_state(STUDY, 0.0, 0.0, 0.0, 0.0, -0.2, 0.5, 0.0, 0.0)
     torque = js.Torque(js.SinusoidalGait([0.3, 0.02], [1.1, 0.9], [0.0, np.pi / 2]))
-    shape = js.PrescribedShape(js.SinusoidalGait.drive())
+    shape = js.PrescribedShape(js.drive_gait())
     for traj in (
         _run(STUDY, q0, qdot0, torque, 10.0),
         _run(REALISTIC, jnp.zeros(5), jnp.zeros(5), shape, 4 * np.pi),
@@ -104,7 +104,7 @@ def test_constraint_residual_on_shipped_examples(model):
     as the CLI and the notebook run them) and a torque-driven board. In the extended model
     W q̇ = p_λ is conserved (2.34)–(2.35), at 0 from a consistent start."""
     worst = 0.0
-    for gait in (js.SinusoidalGait.drive(), js.SinusoidalGait.rotate(), js.SinusoidalGait.park()):
+    for gait in (js.drive_gait(), js.rotate_gait(), js.park_gait()):
         traj = _run(REALISTIC, jnp.zeros(5), jnp.zeros(5), js.PrescribedShape(gait), 20.0, model)
         assert traj.status_name == "success"
         worst = max(worst, float(jnp.max(jnp.abs(traj.constraint_values()))))
@@ -182,7 +182,7 @@ def test_reduced_form_prescribed_shape_agrees_with_full_solve():
     v̇ (m + I tan²φ / r²) = (tan φ / r) J₀ ψ̈ − I (tan φ / r²) sec²φ φ̇ v, and the torques
     u_ψ = J₀(θ̈ + ψ̈), u_φ = 2J₁φ̈; scipy DOP853 on (x, y, θ, v), drive gait on the
     realistic board, ≤ 1e-9."""
-    gait = js.SinusoidalGait.drive()
+    gait = js.drive_gait()
     m, r, J0, J1, I = (
         float(v) for v in (REALISTIC.m, REALISTIC.r, REALISTIC.J0, REALISTIC.J1, REALISTIC.inertia)
     )
@@ -247,7 +247,7 @@ def test_extended_differs_from_nonholonomic_for_the_drive_gait():
     rest, after 4π s the nonholonomic board has advanced 1.76 m (see the closed-form check
     of `test_reduced_form_prescribed_shape_agrees_with_full_solve`) while the extended one
     ends elsewhere, both still rolling without slipping."""
-    gait = js.PrescribedShape(js.SinusoidalGait.drive())
+    gait = js.PrescribedShape(js.drive_gait())
     nh = _run(REALISTIC, jnp.zeros(5), jnp.zeros(5), gait, 4 * np.pi)
     ext = _run(REALISTIC, jnp.zeros(7), jnp.zeros(7), gait, 4 * np.pi, model="extended")
     np.testing.assert_allclose(nh.q[-1, 0], 1.756, atol=1e-3)

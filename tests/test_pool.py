@@ -1,4 +1,4 @@
-"""The lane pool of `simulate_batch` (`jaxsnake._pool.integrate_pool`).
+"""The lane pool of `simulate_batch` (`jaxsnake.simulation.integrate_pool`).
 
 Oracles: `diffrax.diffeqsolve` on each element (the pool must take the same steps, so
 the saved values agree to round-off), and the closed form of the harmonic oscillator,
@@ -13,14 +13,8 @@ import optimistix as optx
 import pytest
 
 import jaxsnake as js
-from jaxsnake._pool import (
-    ENDED_AT_EVENT,
-    ENDED_AT_MAX_STEPS,
-    ENDED_SUCCESSFULLY,
-    end_code,
-    initial_step,
-    integrate_pool,
-)
+from jaxsnake.simulation import initial_step, integrate_pool
+from jaxsnake.simulation._events import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_SUCCESSFULLY, end_code
 
 TS = jnp.linspace(0.0, 3.0, 7)
 ROOT = optx.Bisection(rtol=1e-12, atol=1e-12, flip=True)

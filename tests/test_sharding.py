@@ -15,7 +15,7 @@ SCRIPT = textwrap.dedent(
     import json
     import jax, jax.numpy as jnp, numpy as np
     import jaxsnake as js
-    from jaxsnake._batch import _make_mesh
+    from jaxsnake.simulation._batch import _make_mesh
 
     params = js.SnakeboardParams.thesis()
     states = jax.jit(jax.vmap(lambda a, b: js.initial_state_from_momenta(params, phi=a, phidot=b)[:2]))

@@ -7,7 +7,7 @@ import pytest
 from _closed_forms import constraints_22_23, mass_matrix_227, momenta_231_237
 
 import jaxsnake as js
-from jaxsnake._trajectory import mask_after_stop
+from jaxsnake.simulation import mask_after_stop
 
 TS = jnp.linspace(0.0, 10.0, 501)  # the compiled configuration of tests/test_simulate.py
 

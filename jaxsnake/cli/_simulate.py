@@ -58,16 +58,18 @@ def parse_params(text: str):
 
 def build_gait(args):
     from ..inputs import SinusoidalGait
+    from ..systems import drive_gait, park_gait, rotate_gait
 
     if args.preset is not None and (args.psi is not None or args.phi is not None):
         raise ValueError("give either --preset or --psi/--phi, not both")
     if args.psi is not None or args.phi is not None:
         if args.psi is None or args.phi is None:
             raise ValueError("--psi and --phi must be given together")
-        return SinusoidalGait.from_inputs(
+        return SinusoidalGait.from_specs(
             psi=parse_gait_spec(args.psi, "psi"), phi=parse_gait_spec(args.phi, "phi")
         )
-    return getattr(SinusoidalGait, args.preset or "drive")()
+    presets = {"drive": drive_gait, "rotate": rotate_gait, "park": park_gait}
+    return presets[args.preset or "drive"]()
 
 
 def output_times(t1: float, dt: float) -> np.ndarray:
@@ -125,7 +127,7 @@ def write_csv(path: Path, traj) -> int:
         header += [f"lambda{i + 1}" for i in range(traj.multipliers.shape[1])]
     if traj.torques is not None:
         cols.append(np.asarray(traj.torques))
-        header += [f"u_{n}" for n in traj.system.inputs]
+        header += [f"u_{n}" for n in traj.system.actuated]
     table = np.concatenate(cols, axis=1)[valid]
     np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
     return int(valid.sum())
@@ -139,9 +141,10 @@ def run(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .. import Snakeboard, simulate
     from ..inputs import PrescribedShape, Torque
     from ..plotting import animate_board, plot_coordinates, plot_path
+    from ..simulation import simulate
+    from ..systems import Snakeboard
 
     if args.frames < 1:
         raise ValueError(f"--frames must be at least 1, got {args.frames}")
@@ -151,7 +154,7 @@ def run(args) -> int:
     gait = build_gait(args)
     ts = output_times(args.t1, args.dt)
     board = Snakeboard(params)
-    inputs = PrescribedShape(gait) if args.inputs == "shape" else Torque(gait)
+    control = PrescribedShape(gait) if args.inputs == "shape" else Torque(gait)
     n = 5 if args.model == "nonholonomic" else 7
     long_run = len(ts) > PROGRESS_ROWS and not args.quiet
     traj = simulate(
@@ -161,7 +164,7 @@ def run(args) -> int:
         t1=float(ts[-1]),
         ts=jnp.asarray(ts),
         model=args.model,
-        inputs=inputs,
+        control=control,
         progress_meter=diffrax.TqdmProgressMeter() if long_run else None,
     )
     out = Path(args.out)

@@ -1,11 +1,14 @@
 """Time signals for the inputs: sinusoidal and truncated Fourier gaits."""
 
 import abc
+import warnings
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
+
+from ..mechanics import as_float
 
 
 class AbstractSignal(eqx.Module):
@@ -28,23 +31,17 @@ def signal_derivatives(signal: AbstractSignal, t) -> tuple[Array, Array, Array]:
     return s, sdot, sddot
 
 
-def _as_vector(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
-
-
 class SinusoidalGait(AbstractSignal):
     """sᵢ(t) = aᵢ sin(ωᵢ t + δᵢ) for each input (for the snakeboard: ψ then φ).
 
     Fields `amplitude` (rad, or N·m as a torque), `omega` (rad/s), `phase` (rad), each
-    of shape `(m,)`. Presets `drive` (ω_ψ = ω_φ: the board accelerates along its
-    heading), `rotate` (ω_ψ = 2ω_φ: it turns nearly in place) and `park`
-    (ω_ψ : ω_φ = 3 : 2: net sideways motion), tuned on the realistic board as
-    prescribed shapes (see each preset for the measured motion).
+    of shape `(m,)`. The snakeboard's presets live beside it: `jaxsnake.drive_gait`,
+    `rotate_gait`, `park_gait`.
     """
 
-    amplitude: Float[Array, " m"] = eqx.field(converter=_as_vector)
-    omega: Float[Array, " m"] = eqx.field(converter=_as_vector)
-    phase: Float[Array, " m"] = eqx.field(converter=_as_vector)
+    amplitude: Float[Array, " m"] = eqx.field(converter=as_float)
+    omega: Float[Array, " m"] = eqx.field(converter=as_float)
+    phase: Float[Array, " m"] = eqx.field(converter=as_float)
 
     def __check_init__(self):
         if not (self.amplitude.shape == self.omega.shape == self.phase.shape):
@@ -57,49 +54,24 @@ class SinusoidalGait(AbstractSignal):
         return self.amplitude * jnp.sin(self.omega * t + self.phase)
 
     @classmethod
-    def from_inputs(cls, psi, phi) -> "SinusoidalGait":
-        """From `(A, OMEGA[, PHASE])` triples for ψ and φ."""
+    def from_specs(cls, **specs) -> "SinusoidalGait":
+        """From one `(A, OMEGA[, PHASE])` triple per component, in keyword order, e.g.
+        `from_specs(psi=(1.0, 2.0), phi=(0.5, 2.0, 0.3))`.
+
+        **Raises:** `ValueError` naming the component for a spec of another length."""
         rows = []
-        for name, spec in (("psi", psi), ("phi", phi)):
+        for name, spec in specs.items():
             spec = tuple(spec)
             if len(spec) not in (2, 3):
                 raise ValueError(f"{name} gait needs A,OMEGA[,PHASE], got {spec}")
             rows.append(spec + (0.0,) * (3 - len(spec)))
-        return cls(*[[rows[0][i], rows[1][i]] for i in range(3)])
+        return cls(*[[row[i] for row in rows] for i in range(3)])
 
     @classmethod
-    def drive(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=jnp.pi) -> "SinusoidalGait":
-        """ψ = a_ψ sin ωt, φ = a_φ sin(ωt + δ) at the same frequency, δ = π by default.
-
-        As a prescribed shape on `SnakeboardParams.realistic()` (nonholonomic model, from
-        rest) the board accelerates forward along its heading θ = 0: x grows like t²
-        (1.76 m after two periods, 4π s, then 6.35 m after 8π s) while θ oscillates about 0
-        and y stays below 0.06 m. δ = 0 drives backwards; δ = ±π/2 hardly moves.
-        """
-        return cls([a_psi, a_phi], [omega, omega], [0.0, phase])
-
-    @classmethod
-    def rotate(cls, a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> "SinusoidalGait":
-        """ψ = a_ψ sin 2ωt, φ = a_φ sin(ωt + δ): the rotor at twice the axle frequency.
-
-        On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) the heading
-        turns by +0.505 rad per period 2π/ω while the centre stays within 0.16 m of the
-        start (after 4π s: Δθ = 1.01 rad, displacement 0.08 m). δ = π turns the same way
-        with the mirrored path.
-        """
-        return cls([a_psi, a_phi], [2 * omega, omega], [0.0, phase])
-
-    @classmethod
-    def park(cls, a_psi=1.5, a_phi=0.7, omega=1.0, phase=jnp.pi) -> "SinusoidalGait":
-        """ψ = a_ψ sin(3ωt/2), φ = a_φ sin(ωt + δ): three rotor oscillations per two axle
-        oscillations ("parallel parking").
-
-        On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) each period
-        4π/ω moves the board 0.71 m sideways (+y, to its left) with no net change of x or
-        of the heading (both return to 0 to 1e-9); x swings by ±0.7 m within the period.
-        δ = 0 moves it to the right.
-        """
-        return cls([a_psi, a_phi], [1.5 * omega, omega], [0.0, phase])
+    def from_inputs(cls, psi, phi) -> "SinusoidalGait":
+        """Deprecated: `from_specs(psi=psi, phi=phi)`."""
+        warnings.warn("SinusoidalGait.from_inputs is deprecated; use from_specs", DeprecationWarning, 2)
+        return cls.from_specs(psi=psi, phi=phi)
 
 
 class FourierGait(AbstractSignal):
@@ -110,9 +82,9 @@ class FourierGait(AbstractSignal):
     Fields `omega` (rad/s, scalar), `cos` and `sin` of shape `(m, K)`.
     """
 
-    omega: Float[Array, ""] = eqx.field(converter=_as_vector)
-    cos: Float[Array, "m K"] = eqx.field(converter=_as_vector)
-    sin: Float[Array, "m K"] = eqx.field(converter=_as_vector)
+    omega: Float[Array, ""] = eqx.field(converter=as_float)
+    cos: Float[Array, "m K"] = eqx.field(converter=as_float)
+    sin: Float[Array, "m K"] = eqx.field(converter=as_float)
 
     def __check_init__(self):
         if self.cos.ndim != 2 or self.cos.shape != self.sin.shape:
@@ -133,7 +105,7 @@ class FourierGait(AbstractSignal):
 class ConstantSignal(AbstractSignal):
     """s(t) = `value` (shape `(m,)`): a constant torque, or a shape held fixed."""
 
-    value: Float[Array, " m"] = eqx.field(converter=_as_vector)
+    value: Float[Array, " m"] = eqx.field(converter=as_float)
 
     def __call__(self, t):
         return self.value + 0.0 * t

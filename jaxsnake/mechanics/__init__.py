@@ -1,8 +1,18 @@
 """System-agnostic Lagrangian and Hamiltonian mechanics by automatic differentiation.
 
+What lives here: L → mass matrix, Euler–Lagrange terms, momenta, energy (`_lagrangian`);
+the Legendre transform, H and Hamilton's equations (`_hamiltonian`); constraint
+one-forms → L₁ and the Lagrange–d'Alembert solve (`_constrained`); Lie brackets
+(`_lie`); small dense linear algebra for batches (`_linalg`); the array checks and the
+float cast every layer shares (`_checks`). A new formulation is a new function here.
+
 Nothing here knows of snakeboards, integration or plotting.
 """
 
+from ._checks import RCOND_SINGULAR as RCOND_SINGULAR
+from ._checks import as_float as as_float
+from ._checks import check_regular as check_regular
+from ._checks import is_concrete as is_concrete
 from ._checks import reciprocal_condition as reciprocal_condition
 from ._constrained import constraint_drift as constraint_drift
 from ._constrained import extended_lagrangian as extended_lagrangian
@@ -17,6 +27,13 @@ from ._lagrangian import energy as energy
 from ._lagrangian import euler_lagrange_terms as euler_lagrange_terms
 from ._lagrangian import mass_matrix as mass_matrix
 from ._lagrangian import momenta as momenta
-from ._lie import accessibility_fields as accessibility_fields
 from ._lie import accessibility_rank as accessibility_rank
+from ._lie import bracket_fields as bracket_fields
 from ._lie import lie_bracket as lie_bracket
+from ._lie import numerical_rank as numerical_rank
+from ._linalg import LINEAR_SOLVERS as LINEAR_SOLVERS
+from ._linalg import block_det as block_det
+from ._linalg import block_solve as block_solve
+from ._linalg import check_linear_solver as check_linear_solver
+from ._linalg import schur_solve as schur_solve
+from ._linalg import signed_hadamard_ratio as signed_hadamard_ratio

@@ -9,6 +9,14 @@ import numpy as np
 RCOND_SINGULAR = 1e-12
 
 
+def as_float(x):
+    """`x` as an array of the default float dtype (float64 with jaxsnake's x64), `None` kept.
+
+    The one float cast of the package: parameter fields, signals and initial states use it.
+    """
+    return None if x is None else jnp.asarray(x, dtype=jnp.result_type(float))
+
+
 def is_concrete(*xs) -> bool:
     """True when none of `xs` is a tracer, so Python-side checks can run."""
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(xs))

@@ -45,46 +45,67 @@ def saddle_point_solve(
     b: Float[Array, " k"],
     *,
     check: bool = True,
+    solve: Callable | None = None,
 ) -> tuple[Float[Array, " n"], Float[Array, " k"]]:
     """Solve M q̈ = f + Aᵀμ, A q̈ = b for (q̈, μ) as one linear system.
 
     The matrix [[M, −Aᵀ], [A, 0]] is regular iff A has full rank and M is definite on
     ker A; it is the same matrix as the extended mass matrix of L₁ (2.27) up to signs.
+    `solve(K, rhs)` replaces `jnp.linalg.solve` (e.g. `block_solve`, for batches).
 
-    **Raises:** `ValueError` if that matrix is singular (never a pseudo-inverse).
+    **Raises:** `ValueError` if that matrix is singular and `check` (never a
+    pseudo-inverse).
     """
     n, k = M.shape[0], A.shape[0]
     K = jnp.block([[M, -A.T], [A, jnp.zeros((k, k), M.dtype)]])
     K = check_regular(K, "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
-    sol = jnp.linalg.solve(K, jnp.concatenate([f, b]))
+    sol = (jnp.linalg.solve if solve is None else solve)(K, jnp.concatenate([f, b]))
     return sol[:n], sol[n:]
 
 
 def lagrange_dalembert(
     L: Lagrangian,
-    constraint_forms: ConstraintForms,
+    constraint_forms: ConstraintForms | None,
     q: Float[Array, " n"],
     qdot: Float[Array, " n"],
     force: Float[Array, " n"] | None = None,
     *,
     stabilization: float = 0.0,
+    prescribed: tuple[Float[Array, "r n"], Float[Array, " r"]] | None = None,
     check: bool = True,
+    solve: Callable | None = None,
 ) -> tuple[Float[Array, " n"], Float[Array, " k"]]:
     """q̈ and the multipliers λ of the Lagrange–d'Alembert equations (1.47), (3.1).
 
-        M q̈ = ∂L/∂q − (∂²L/∂q̇∂q) q̇ + Wᵀλ + F,    W q̈ + Ẇ q̇ = −α W q̇.
+        M q̈ = ∂L/∂q − (∂²L/∂q̇∂q) q̇ + Wᵀλ + Bν + F,    W q̈ + Ẇ q̇ = −α W q̇,    Bᵀq̈ = s̈.
 
     The right-hand side −α W q̇ is Baumgarte stabilisation (α = `stabilization`, 1/s):
     it vanishes on the constraint manifold and makes drift off it decay like e^(−αt).
+    `prescribed = (Bᵀ, s̈)` adds rheonomic acceleration constraints (a prescribed motion
+    of some coordinates, Bᵀq̈ = s̈); their multipliers ν are the generalised forces that
+    the motion needs.
 
-    **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`; `q`, `qdot`
-    of shape `(n,)`; `force` F of shape `(n,)`.
+    **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`, or `None` for
+    none; `q`, `qdot` of shape `(n,)`; `force` F of shape `(n,)`; `solve` as for
+    `saddle_point_solve`.
 
-    **Returns:** `(qddot, lam)`; Wᵀλ is the constraint force.
+    **Returns:** `(qddot, multipliers)`: λ (k,) then ν (r,); Wᵀλ is the constraint force.
+    Without constraints at all, `(accelerations(...), [])`.
+
+    **Raises:** `ValueError` for a singular system matrix when `check` is set.
     """
     M, f = euler_lagrange_terms(L, q, qdot)
     if force is not None:
         f = f + force
-    W = constraint_forms(q)
-    b = -constraint_drift(constraint_forms, q, qdot) - stabilization * (W @ qdot)
-    return saddle_point_solve(M, f, W, b, check=check)
+    rows, rhs = [], []
+    if constraint_forms is not None:
+        W = constraint_forms(q)
+        rows.append(W)
+        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * (W @ qdot))
+    if prescribed is not None:
+        rows.append(prescribed[0])
+        rhs.append(prescribed[1])
+    if not rows:
+        M = check_regular(M, "the mass matrix ∂²L/∂q̇²", check)
+        return (jnp.linalg.solve if solve is None else solve)(M, f), jnp.zeros(0, q.dtype)
+    return saddle_point_solve(M, f, jnp.concatenate(rows), jnp.concatenate(rhs), check=check, solve=solve)

@@ -49,6 +49,7 @@ def accelerations(
     force: Float[Array, " n"] | None = None,
     *,
     check: bool = True,
+    solve: Callable | None = None,
 ) -> Float[Array, " n"]:
     """q̈ from the Euler–Lagrange equations M q̈ = ∂L/∂q − (∂²L/∂q̇∂q) q̇ + F (1.7), (1.43).
 
@@ -57,6 +58,7 @@ def accelerations(
     - `q`, `qdot`: shape `(n,)`, SI units.
     - `force`: generalised forces F, shape `(n,)`; zero if `None`.
     - `check`: detect a singular M (eagerly a `ValueError`, under `jit` a run-time error).
+    - `solve(M, rhs)`: replaces `jnp.linalg.solve` (e.g. `block_solve` for batches).
 
     **Raises:** `ValueError` if M is singular: the solve is an LU solve, never a
     pseudo-inverse.
@@ -65,4 +67,4 @@ def accelerations(
     if force is not None:
         f = f + force
     M = check_regular(M, "the mass matrix ∂²L/∂q̇²", check)
-    return jnp.linalg.solve(M, f)
+    return (jnp.linalg.solve if solve is None else solve)(M, f)

@@ -1,4 +1,5 @@
-"""Lie brackets of vector fields and the accessibility rank, by forward-mode autodiff."""
+"""Lie brackets of vector fields and the rank of the distribution they generate, by
+forward-mode autodiff."""
 
 from collections.abc import Callable, Sequence
 
@@ -21,36 +22,55 @@ def lie_bracket(f: VectorField, g: VectorField) -> VectorField:
     return bracket
 
 
-def accessibility_fields(fields: Sequence[VectorField], depth: int) -> list[tuple[str, VectorField]]:
-    """The fields and their iterated brackets up to `depth` (depth 1: the fields alone).
+def bracket_fields(fields: Sequence[VectorField], depth: int) -> list[tuple[str, VectorField]]:
+    """The fields X₁…X_m and their left-normed brackets up to `depth` (depth 1: the fields).
 
-    Brackets are formed left-normed, [Xᵢ, B] with B of the previous level, which spans
-    the same Lie algebra level by level. Names read like "[X1,[X2,X3]]".
+    Level 2 holds [Xᵢ, Xⱼ] for i < j only (antisymmetry); level k ≥ 3 holds [Xᵢ, B] for
+    every field Xᵢ and every B of level k − 1. Left-normed brackets span each level of
+    the Lie algebra (Jacobi identity), so the span up to each depth is that of all
+    brackets of that length. Names read like "[X1,[X1,X2]]".
+
+    **Raises:** `ValueError` for depth < 1.
     """
     if depth < 1:
         raise ValueError(f"depth must be at least 1, got {depth}")
     base = [(f"X{i + 1}", f) for i, f in enumerate(fields)]
     levels = [base]
-    for _ in range(depth - 1):
+    for level in range(2, depth + 1):
         new = []
-        for name_i, f_i in base:
-            for name_b, f_b in levels[-1]:
-                if name_i != name_b:
-                    new.append((f"[{name_i},{name_b}]", lie_bracket(f_i, f_b)))
+        for i, (name_i, f_i) in enumerate(base):
+            for j, (name_b, f_b) in enumerate(levels[-1]):
+                if level == 2 and j <= i:
+                    continue
+                new.append((f"[{name_i},{name_b}]", lie_bracket(f_i, f_b)))
         levels.append(new)
     return [item for level in levels for item in level]
+
+
+def numerical_rank(vectors: Float[Array, "K n"], rtol: float = 1e-9) -> int:
+    """Number of singular values of `vectors` above `rtol` times the largest (0 if all
+    vanish).
+
+    **Raises:** `ValueError` if the vectors are not finite.
+    """
+    s = np.asarray(jnp.linalg.svd(jnp.asarray(vectors), compute_uv=False))
+    if not np.all(np.isfinite(s)):
+        raise ValueError("the accessibility vectors are not finite at this point")
+    return int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
 
 
 def accessibility_rank(
     fields: Sequence[VectorField], x: Float[Array, " n"], depth: int, *, rtol: float = 1e-9
 ) -> int:
-    """Rank of the accessibility distribution at `x`: the span of the fields and their
-    Lie brackets up to `depth` (Lie algebra rank condition). Full rank n means the
+    """Rank at `x` of the distribution spanned by the fields and their Lie brackets up to
+    `depth` (`bracket_fields`): the Lie algebra rank condition. Full rank n means the
     system is accessible at x (for driftless systems: locally controllable, Chow).
 
-    The rank is the number of singular values above `rtol` times the largest.
+    For a mechanical system, `jaxsnake.analysis.accessibility_rank(system, q, depth)`
+    takes the fields from the system (its `kinematic_fields`).
+
+    **Raises:** `ValueError` for depth < 1 or non-finite fields at x.
     """
     x = jnp.asarray(x)
-    vectors = jnp.stack([f(x) for _, f in accessibility_fields(fields, depth)])
-    s = np.asarray(jnp.linalg.svd(vectors, compute_uv=False))
-    return int(np.sum(s > rtol * s[0])) if s[0] > 0 else 0
+    vectors = jnp.stack([f(x) for _, f in bracket_fields(fields, depth)])
+    return numerical_rank(vectors, rtol)

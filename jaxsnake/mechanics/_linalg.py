@@ -127,3 +127,10 @@ def block_det(K: Float[Array, "N N"], n: int) -> Float[Array, ""]:
     """det K for K = [[M, C], [A, 0]] (trailing block zero), by the Schur complement."""
     N = K.shape[0]
     return schur_solve(K[:n, :n], K[:n, n:], K[n:, :n], jnp.zeros(n, K.dtype), jnp.zeros(N - n, K.dtype))[2]
+
+
+def signed_hadamard_ratio(A: Float[Array, "n n"]) -> Float[Array, ""]:
+    """det A / Πᵢ‖Aᵢ‖ ∈ [−1, 1]: zero iff A is singular, invariant under row scaling (so
+    independent of units), and it changes sign where det A has a simple zero."""
+    sign, logdet = jnp.linalg.slogdet(A)
+    return sign * jnp.exp(logdet - jnp.sum(jnp.log(jnp.linalg.norm(A, axis=-1))))

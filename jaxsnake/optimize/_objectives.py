@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._trajectory import Trajectory
 from ..inputs import PrescribedShape, signal_derivatives
+from ..simulation import Trajectory
 from ..systems import coordinate_index
 
 
@@ -145,10 +145,10 @@ class ShapeEffort(AbstractObjective):
     for a periodic gait over whole periods)."""
 
     def __call__(self, traj):
-        if isinstance(traj.inputs, PrescribedShape):
-            sdot = jax.vmap(lambda t: signal_derivatives(traj.inputs.signal, t)[1])(traj.ts)
+        if isinstance(traj.control, PrescribedShape):
+            sdot = jax.vmap(lambda t: signal_derivatives(traj.control.signal, t)[1])(traj.ts)
         else:
-            sdot = traj.qdot[:, coordinate_index(traj.system, traj.system.inputs)]
+            sdot = traj.qdot[:, coordinate_index(traj.system, traj.system.actuated)]
         w = trapezoid_weights(traj.ts, traj.valid)
         return w @ jnp.sum(_masked(sdot, traj.valid) ** 2, axis=-1)
 

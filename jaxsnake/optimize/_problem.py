@@ -1,16 +1,18 @@
 """`GaitProblem`: the fixed part of a gait optimisation — board, model, start, horizon."""
 
+import warnings
+
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._simulate import simulate
-from .._trajectory import Trajectory
 from ..inputs import AbstractSignal, PrescribedShape, Torque
-from ..systems import AbstractSystem, Snakeboard, SnakeboardParams
+from ..mechanics import as_float
+from ..simulation import Trajectory, simulate
+from ..systems import AbstractSystem, as_system
 
-INPUT_KINDS = ("shape", "torque")
+CONTROL_KINDS = ("shape", "torque")
 MODES = ("reverse", "forward")
 
 
@@ -18,14 +20,15 @@ class GaitProblem(eqx.Module):
     """Simulates a gait: `problem.simulate(gait) -> Trajectory`.
 
     **Fields:**
-    - `system`: an `AbstractSystem` (a `SnakeboardParams` is wrapped in `Snakeboard`);
+    - `system`: an `AbstractSystem` (or its parameters, e.g. a `SnakeboardParams`);
       its parameter leaves are differentiable;
     - `q0`, `qdot0` (N,) or (n,): initial state (for a prescribed shape the shape
       coordinates are overwritten by the gait at t0);
     - `t1` [s], `ts` (T,): horizon and output times (default 65 evenly spaced);
     - `model`: "nonholonomic" (Lagrange–d'Alembert (1.47)) or "extended" (L₁ (2.8));
-    - `inputs`: "shape" (the gait is a `PrescribedShape` of ψ, φ) or "torque" (the gait
-      is read as torques on ψ, φ [N·m], `Torque`);
+    - `control`: "shape" (the gait is a `PrescribedShape` of the actuated coordinates,
+      ψ, φ for the snakeboard) or "torque" (the gait is read as torques on them [N·m],
+      `Torque`); `inputs=` is its deprecated former name;
     - `rtol`, `atol`, `max_steps`: integration settings (`max_steps` bounds the
       checkpointed adjoint's memory);
     - `solver`: a diffrax solver, default `diffrax.Tsit5()`. `jaxsnake.UnrolledRungeKutta()`
@@ -36,7 +39,7 @@ class GaitProblem(eqx.Module):
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters).
 
-    **Raises:** `ValueError` for an unknown model, input kind or mode.
+    **Raises:** `ValueError` for an unknown model, control kind or mode.
     """
 
     system: AbstractSystem
@@ -45,7 +48,7 @@ class GaitProblem(eqx.Module):
     t1: Float[Array, ""]
     ts: Float[Array, " T"]
     model: str = eqx.field(static=True)
-    inputs: str = eqx.field(static=True)
+    control: str = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
@@ -61,7 +64,8 @@ class GaitProblem(eqx.Module):
         t1,
         ts=None,
         model: str = "nonholonomic",
-        inputs: str = "shape",
+        control: str = "shape",
+        inputs: str | None = None,
         rtol: float = 1e-8,
         atol: float = 1e-8,
         max_steps: int = 4096,
@@ -70,31 +74,38 @@ class GaitProblem(eqx.Module):
     ):
         if model not in ("extended", "nonholonomic"):
             raise ValueError(f"model must be 'extended' or 'nonholonomic', got {model!r}")
-        if inputs not in INPUT_KINDS:
-            raise ValueError(f"inputs must be one of {INPUT_KINDS}, got {inputs!r}")
+        if inputs is not None:
+            warnings.warn("GaitProblem(inputs=) is deprecated; use control=", DeprecationWarning, 2)
+            control = inputs
+        if control not in CONTROL_KINDS:
+            raise ValueError(f"control (formerly inputs=) must be one of {CONTROL_KINDS}, got {control!r}")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if model == "extended" and inputs == "shape":
+        if model == "extended" and control == "shape":
             raise ValueError(
                 "a prescribed shape needs model='nonholonomic' (the extended model takes torques)"
             )
-        self.system = Snakeboard(system) if isinstance(system, SnakeboardParams) else system
-        f = jnp.result_type(float)
-        self.q0 = jnp.asarray(q0, f)
-        self.qdot0 = jnp.asarray(qdot0, f)
-        self.t1 = jnp.asarray(t1, f)
-        self.ts = jnp.linspace(0.0, self.t1, 65) if ts is None else jnp.asarray(ts, f)
+        self.system = as_system(system)
+        self.q0 = as_float(q0)
+        self.qdot0 = as_float(qdot0)
+        self.t1 = as_float(t1)
+        self.ts = jnp.linspace(0.0, self.t1, 65) if ts is None else as_float(ts)
         self.model = model
-        self.inputs = inputs
+        self.control = control
         self.rtol = float(rtol)
         self.atol = float(atol)
         self.max_steps = int(max_steps)
         self.mode = mode
         self.solver = diffrax.Tsit5() if solver is None else solver
 
-    def input_of(self, gait: AbstractSignal):
-        """The simulation input for a gait signal."""
-        return PrescribedShape(gait) if self.inputs == "shape" else Torque(gait)
+    @property
+    def inputs(self) -> str:
+        """Deprecated name of `control`."""
+        return self.control
+
+    def control_of(self, gait: AbstractSignal):
+        """The control object of a simulation driven by a gait signal."""
+        return PrescribedShape(gait) if self.control == "shape" else Torque(gait)
 
     def simulate(self, gait: AbstractSignal, **overrides) -> Trajectory:
         """The trajectory driven by `gait`; `overrides` (e.g. `system=`, `q0=`) replace fields."""
@@ -117,7 +128,7 @@ class GaitProblem(eqx.Module):
             t1=self.t1,
             ts=self.ts,
             model=self.model,
-            inputs=self.input_of(gait),
+            control=self.control_of(gait),
             rtol=self.rtol,
             atol=self.atol,
             max_steps=self.max_steps,

@@ -40,7 +40,7 @@ def gait_from_dict(data: dict):
     try:
         kind = data["type"]
         if kind == "sinusoidal":
-            return SinusoidalGait.from_inputs(
+            return SinusoidalGait.from_specs(
                 psi=[float(v) for v in data["psi"]], phi=[float(v) for v in data["phi"]]
             )
         if kind == "fourier":

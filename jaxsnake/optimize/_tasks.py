@@ -71,7 +71,7 @@ def drive_gait(a_psi, a_phi, delta) -> SinusoidalGait:
 
 
 def drive_initial_gait() -> SinusoidalGait:
-    """The start of the drive search: the `SinusoidalGait.drive()` preset (a_ψ = 1,
+    """The start of the drive search: the `jaxsnake.drive_gait()` preset (a_ψ = 1,
     a_φ = 0.5, δ = π/2), which drives the board backwards (x(4π) ≈ −0.44)."""
     return drive_gait(1.0, 0.5, np.pi / 2)
 
@@ -164,7 +164,7 @@ def _drive_x(problem, params):
 
 def park_initial_gait(a_psi: float = 1.0, a_phi: float = -0.5) -> FourierGait:
     """The start of the park search: the 3 : 2 parking pattern in the Fourier basis,
-    ψ = a_ψ sin 3ωt, φ = a_φ sin 2ωt with ω = 0.5 (the `SinusoidalGait.park` preset)."""
+    ψ = a_ψ sin 3ωt, φ = a_φ sin 2ωt with ω = 0.5 (the `jaxsnake.park_gait` preset)."""
     sin = jnp.zeros((2, PARK_HARMONICS)).at[0, 2].set(a_psi).at[1, 1].set(a_phi)
     return FourierGait(PARK_OMEGA, jnp.zeros((2, PARK_HARMONICS)), sin)
 

@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
-from ._board import _board_length, _valid_q, draw_board
+from ._board import board_length, draw_board, valid_coordinates
 
 
 def animate_board(
@@ -33,8 +33,8 @@ def animate_board(
     """
     if frames < 1:
         raise ValueError(f"frames must be at least 1, got {frames}")
-    r = _board_length(traj, r)
-    q = _valid_q(traj)
+    r = board_length(traj, r)
+    q = valid_coordinates(traj)
     ts = np.asarray(traj.ts)[: len(q)]
     if not len(q):
         raise ValueError("the trajectory has no valid rows to animate")

@@ -68,7 +68,7 @@ def draw_board(ax, q, r: float, *, alpha: float = 1.0, artists=None):
     return artists
 
 
-def _board_length(traj, r):
+def board_length(traj, r):
     if r is not None:
         return float(r)
     params = getattr(traj.system, "params", None)
@@ -77,7 +77,7 @@ def _board_length(traj, r):
     return float(params.r)
 
 
-def _valid_q(traj):
+def valid_coordinates(traj):
     q = np.asarray(traj.q)
     return q[np.all(np.isfinite(q), axis=1)]
 
@@ -95,8 +95,8 @@ def plot_path(
     """
     if boards < 0:
         raise ValueError(f"boards must be non-negative, got {boards}")
-    r = _board_length(traj, r)
-    q = _valid_q(traj)
+    r = board_length(traj, r)
+    q = valid_coordinates(traj)
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 5), layout="constrained")
     ax.plot(q[:, 0], q[:, 1], color="0.3", linewidth=1.0, label=label or "centre path")

@@ -12,7 +12,7 @@ class Heisenberg(AbstractSystem):
     one-form a = (−y, x, 1). Controls u₁, u₂ act in the x and y directions (1.70)."""
 
     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "z")
-    inputs: ClassVar[tuple[str, ...]] = ("x", "y")
+    actuated: ClassVar[tuple[str, ...]] = ("x", "y")
     cyclic_coordinates: ClassVar[tuple[str, ...]] = ("z",)
 
     def lagrangian(self, q, qdot):

@@ -5,8 +5,8 @@ from typing import ClassVar
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..mechanics import as_float
 from ._base import AbstractSystem
-from ._snakeboard import as_float
 from ._validate import check_positive
 
 
@@ -27,7 +27,7 @@ class RollingDisk(AbstractSystem):
     J: float = eqx.field(default=0.25, converter=as_float)
 
     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "phi")
-    inputs: ClassVar[tuple[str, ...]] = ("phi", "theta")
+    actuated: ClassVar[tuple[str, ...]] = ("phi", "theta")
     cyclic_coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
 
     def __check_init__(self):

@@ -1,5 +1,6 @@
 """The snakeboard: Lagrangian (2.6), constraint one-forms (2.2)–(2.5), parameters (2.25)."""
 
+import warnings
 from typing import ClassVar
 
 import equinox as eqx
@@ -8,15 +9,17 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..mechanics import complete_state, mass_matrix, reciprocal_condition
+from ..mechanics import (
+    RCOND_SINGULAR,
+    as_float,
+    complete_state,
+    is_concrete,
+    mass_matrix,
+    reciprocal_condition,
+)
 from ..mechanics import extended_lagrangian as extend
-from ..mechanics._checks import RCOND_SINGULAR, is_concrete
 from ._base import AbstractSystem
 from ._validate import check_positive, warn_unphysical
-
-
-def as_float(x):
-    return None if x is None else jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 class SnakeboardParams(eqx.Module):
@@ -58,6 +61,10 @@ class SnakeboardParams(eqx.Module):
             return self.m * self.r**2
         return self.J + self.J0 + 2 * self.J1
 
+    def to_system(self) -> "Snakeboard":
+        """`Snakeboard(self)`: what a simulation given these parameters integrates."""
+        return Snakeboard(self)
+
     @classmethod
     def thesis(cls) -> "SnakeboardParams":
         """The thesis's values (2.25): m = 3 kg, r = 1/2 m, J₀ = J₁ = 1 kg·m², I = m r².
@@ -86,14 +93,15 @@ class Snakeboard(AbstractSystem):
     G₁ = −sin(θ+φ)ẋ + cos(θ+φ)ẏ − r cos φ θ̇ = 0    (2.2)
     G₂ = −sin(θ−φ)ẋ + cos(θ−φ)ẏ + r cos φ θ̇ = 0    (2.3)
 
-    Inputs act on the rotor angle ψ and the wheel angle φ. The constraints lose rank
+    The controls act on the rotor angle ψ and the wheel angle φ (`actuated`); its gaits
+    are `drive_gait`, `rotate_gait` and `park_gait`. The constraints lose rank
     at φ = ±π/2, where both reduce to the same equation.
     """
 
     params: SnakeboardParams = eqx.field(default_factory=SnakeboardParams.thesis)
 
     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "psi", "phi")
-    inputs: ClassVar[tuple[str, ...]] = ("psi", "phi")
+    actuated: ClassVar[tuple[str, ...]] = ("psi", "phi")
     cyclic_coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "psi")
 
     def lagrangian(self, q, qdot):
@@ -141,11 +149,22 @@ class Snakeboard(AbstractSystem):
 
 
 def extended_lagrangian(params: SnakeboardParams | None = None):
-    """L₁(q, q̇) of (2.8) on (x, y, θ, ψ, φ, λ₁, λ₂) (2.9): L + λ̇₁G₁ + λ̇₂G₂ (2.7).
+    """Deprecated: L₁ (2.8) of the snakeboard, i.e.
+    `jaxsnake.mechanics.extended_lagrangian(board.lagrangian, board.constraint_forms, 5)`
+    for `board = Snakeboard(params)` (the thesis's board for `None`)."""
+    warnings.warn(
+        "jaxsnake.extended_lagrangian(params) is deprecated; use jaxsnake.mechanics."
+        "extended_lagrangian(board.lagrangian, board.constraint_forms, 5)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return _snakeboard_L1(SnakeboardParams.thesis() if params is None else params)
 
-    Its mass matrix ∂²L₁/∂q̇² is the thesis's aᵢⱼ (2.27).
-    """
-    board = Snakeboard(SnakeboardParams.thesis() if params is None else params)
+
+def _snakeboard_L1(params: SnakeboardParams):
+    """L₁(q, q̇) of (2.8) on (x, y, θ, ψ, φ, λ₁, λ₂) (2.9): L + λ̇₁G₁ + λ̇₂G₂ (2.7); its mass
+    matrix ∂²L₁/∂q̇² is the thesis's aᵢⱼ (2.27)."""
+    board = Snakeboard(params)
     return extend(board.lagrangian, board.constraint_forms, 5)
 
 
@@ -215,7 +234,7 @@ def initial_state_from_momenta(
 def _complete_extended_state(params, q, qdot, p):
     # Compiled: eager, op-by-op autodiff of L₁ takes seconds.
     known_velocity = np.array([False, False, True, False, True, False, False])
-    L1 = extended_lagrangian(params)
+    L1 = _snakeboard_L1(params)
     qdot, p = complete_state(L1, q, qdot, p, known_velocity, check=False)
     rows = np.flatnonzero(~known_velocity)
     M = mass_matrix(L1, q, jnp.zeros_like(q))

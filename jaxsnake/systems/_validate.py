@@ -4,7 +4,7 @@ import warnings
 
 import numpy as np
 
-from ..mechanics._checks import is_concrete
+from ..mechanics import is_concrete
 
 
 class PhysicalityWarning(UserWarning):

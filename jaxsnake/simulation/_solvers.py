@@ -1,4 +1,5 @@
-"""Solvers: diffrax's explicit Runge–Kutta methods with their stages unrolled."""
+"""Solvers: diffrax's explicit Runge–Kutta methods with their stages unrolled, and the
+first step of an adaptive integration."""
 
 from typing import ClassVar
 
@@ -79,3 +80,14 @@ class UnrolledRungeKutta(diffrax.AbstractAdaptiveSolver):
         y_error = _combine(tableau.b_error, ks)
         dense_info = dict(y0=y0, y1=y1, k=jtu.tree_map(lambda *k: jnp.stack(k), *ks))
         return y1, y_error, dense_info, (fi if tableau.fsal else None), diffrax.RESULTS.successful
+
+
+def initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0):
+    """dt0 as given, or for an adaptive controller the step its initial-step selection
+    picks (Hairer, Nørsett & Wanner I, II.4) for the `ODETerm` itself. (`diffeqsolve`
+    wraps its terms, for which that selection falls back to 0.01 whatever the problem.)"""
+    if dt0 is not None or not isinstance(controller, diffrax.AbstractAdaptiveStepSizeController):
+        return dt0
+    term = diffrax.ODETerm(vector_field)
+    tnext, _ = controller.init(term, t0, t1, y0, None, args, solver.func, solver.error_order(term))
+    return jax.lax.stop_gradient(tnext - t0)

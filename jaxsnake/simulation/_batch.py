@@ -4,7 +4,8 @@ The batch runs inside `jax.shard_map` over a one-axis device `Mesh` ("batch"): e
 device sets up its slice of a chunk as `simulate` would (`vmap`), integrates it on its
 own pool of lanes (`_pool.integrate_pool`, no cross-device synchronisation per step),
 and assembles the trajectories; chunks run one after the other with a progress bar on
-the host in between.
+the host in between. Every element's `SimulationProblem` is made before, by the checks
+and the compiled initial state of `simulate` (`_problem`), vmapped over the batch.
 
 Several hosts: start one process per host (or per GPU), call
 `jax.distributed.initialize(...)` before anything else touches JAX, and make the same
@@ -24,7 +25,6 @@ at the top of run.py (under SLURM, `srun -N 2 python run.py` and a bare
 import math
 from collections.abc import Iterable, Sequence
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -32,24 +32,24 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from ._dynamics import model_dimension, shape_indices, singularity_indicators
+from ..inputs import AbstractInput
+from ..mechanics import as_float
+from ._events import SINGULARITY_ROOT_FINDER, singularity_condition
+from ._options import SimulationOptions
 from ._pool import integrate_pool
-from ._simulate import (
-    INITIAL_RESIDUAL_TOLERANCE,
-    RANK_TOLERANCE,
-    SINGULAR_TOLERANCE,
-    SINGULARITY_ROOT_FINDER,
-    _as_system,
-    _assemble,
-    _pad,
-    _problem,
-    singularity_condition,
+from ._problem import (
+    SimulationProblem,
+    as_system_or_raise,
+    check_arguments,
+    check_finite,
+    check_initial_state,
+    control_argument,
+    initial_state,
 )
-from ._trajectory import Trajectory
-from .inputs import PrescribedShape, signal_derivatives
-from .systems import num_constraints, num_coordinates
+from ._simulate import with_options_signature
+from ._trajectory import Trajectory, assemble_trajectory
 
-BATCHABLE = ("system", "q0", "qdot0", "p0", "inputs")
+BATCHABLE = ("system", "q0", "qdot0", "p0", "control")
 """The arguments of `simulate_batch` that can carry a batch axis."""
 
 DEFAULT_CHUNK_SIZE = 1024
@@ -60,11 +60,6 @@ DEFAULT_LANES = 32
 """Elements each device integrates at once (its pool's lanes, see `integrate_pool`)."""
 
 _AXIS = "batch"
-_NOT_ALLOWED = ("progress_meter", "system", "q0", "qdot0", "p0", "inputs")
-
-
-def _float_array(x):
-    return None if x is None else jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 def _batched_names(batch, args: dict) -> tuple[str, ...]:
@@ -74,6 +69,7 @@ def _batched_names(batch, args: dict) -> tuple[str, ...]:
         names = tuple(n for n in ("q0", "qdot0", "p0") if args[n] is not None and args[n].ndim == 2)
     else:
         names = (batch,) if isinstance(batch, str) else tuple(batch)
+        names = tuple("control" if n == "inputs" else n for n in names)  # the former name
         for n in names:
             if n not in BATCHABLE:
                 raise ValueError(f"batch names arguments among {BATCHABLE}, got {n!r}")
@@ -108,72 +104,38 @@ def _batch_size(args: dict, names: Sequence[str]) -> int:
     return B
 
 
-@eqx.filter_jit
-def _initial_indicators(system, q0, qdot0, inputs, axes, model, t0):
-    """(|rank indicator|, |matrix indicator|, relative constraint residual) of each
-    element's initial state, as `simulate` computes them."""
-
-    def indicators(system, q0, qdot0, inputs):
-        N = model_dimension(system, model)
-        n = num_coordinates(system)
-        if q0.shape[-1] not in (N, n):
-            return jnp.ones(3)  # the shape error is raised, with its message, by simulate
-        q0 = _pad(q0, N)
-        if qdot0 is not None and qdot0.shape[-1] not in (N, n):
-            return jnp.ones(3)
-        if isinstance(inputs, PrescribedShape):
-            s, sdot, _ = signal_derivatives(inputs.signal, jnp.asarray(t0, q0.dtype))
-            if s.shape != (len(system.inputs),):
-                return jnp.ones(3)
-            q0 = q0.at[shape_indices(system)].set(s)
-            if qdot0 is not None:
-                qdot0 = _pad(qdot0, N).at[shape_indices(system)].set(sdot)
-        rank, matrix = singularity_indicators(system, q0)
-        residual = jnp.zeros(())
-        if model == "nonholonomic" and num_constraints(system) and qdot0 is not None:
-            viol = jnp.max(jnp.abs(system.constraint_forms(q0[:n]) @ qdot0[:n]))
-            residual = viol / (1.0 + jnp.max(jnp.abs(qdot0)))
-        return jnp.stack([jnp.abs(rank), jnp.abs(matrix), residual])
-
-    return eqx.filter_vmap(indicators, in_axes=axes)(system, q0, qdot0, inputs)
+def _element(x, i: int = 0):
+    return jax.tree.map(lambda leaf: leaf[i] if eqx.is_array(leaf) else leaf, x)
 
 
-def _check_initial(args: dict, names, kwargs) -> None:
-    """The checks `simulate` makes on concrete initial data, for every batch element
-    (under `vmap` they cannot run inside `simulate`). Raises `ValueError` naming the
-    first bad element."""
+class _Elements(eqx.Module):
+    """What differs from element to element of a batch (leading axis B): the system and
+    the control where batched (else `None`: shared), y0 and the indicator signs."""
+
+    system: object
+    control: object
+    y0: jax.Array
+    signs: jax.Array
+
+
+def _prepare(args: dict, names: tuple[str, ...], options: SimulationOptions) -> _Elements:
+    """Every element's checked initial state, as `simulate` makes it (`_problem`): the
+    argument checks on element 0 and on every element's values, the compiled initial
+    state vmapped over the batch, and its checks naming the first bad element."""
     for n in ("q0", "qdot0", "p0"):
-        x = args[n]
-        if x is not None and not np.all(np.isfinite(np.asarray(x))):
-            where = np.argwhere(~np.isfinite(np.asarray(x)))[0]
-            raise ValueError(
-                f"{n} contains NaN or inf" + (f" (batch element {where[0]})" if n in names else "")
-            )
-    axes = tuple(0 if n in names else None for n in ("system", "q0", "qdot0", "inputs"))
-    values = _initial_indicators(
-        args["system"],
-        args["q0"],
-        args["qdot0"],
-        args["inputs"],
-        axes,
-        kwargs.get("model", "extended"),
-        float(kwargs.get("t0", 0.0)),
+        check_finite(args[n], n, batched=n in names)
+    first = {n: (_element(args[n]) if n in names else args[n]) for n in BATCHABLE}
+    check_arguments(first["system"], first["q0"], first["qdot0"], first["p0"], first["control"], options)
+    axes = tuple(0 if n in names else None for n in ("system", "control", "q0", "qdot0", "p0"))
+    prepare = eqx.filter_vmap(initial_state, in_axes=axes + (None,))
+    state = prepare(args["system"], args["control"], args["q0"], args["qdot0"], args["p0"], options)
+    check_initial_state(state, options, batched=True)
+    return _Elements(
+        system=args["system"] if "system" in names else None,
+        control=args["control"] if "control" in names else None,
+        y0=state.y0,
+        signs=state.signs,
     )
-    values = np.asarray(values)
-    singular = "the initial configuration is singular: "
-    for col, limit, what in (
-        (0, RANK_TOLERANCE, "the constraint one-forms lose rank there"),
-        (1, SINGULAR_TOLERANCE, "the system matrix (2.27) is singular there"),
-    ):
-        bad = np.flatnonzero(values[:, col] < limit)
-        if bad.size:
-            raise ValueError(f"{singular}{what} (batch element {bad[0]})")
-    bad = np.flatnonzero(values[:, 2] > INITIAL_RESIDUAL_TOLERANCE)
-    if bad.size:
-        raise ValueError(
-            f"qdot0 violates the constraints (batch element {bad[0]}); use "
-            "jaxsnake.project_velocities to make it consistent"
-        )
 
 
 def _make_mesh(devices) -> Mesh:
@@ -206,80 +168,65 @@ def _to_host(x):
     return np.asarray(multihost_utils.process_allgather(x, tiled=True))
 
 
-def _merge(batched: dict, shared: dict) -> dict:
-    return {n: (batched[n] if n in batched else shared[n]) for n in BATCHABLE}
-
-
-# The parts of `simulate`'s problem that differ from element to element.
-_PER_ELEMENT = ("system", "inputs", "y0", "signs")
-
-
 @eqx.filter_jit
-def _run_chunk(batched: dict, counts, shared: dict, kwargs: dict, mesh: Mesh, lanes: int):
-    """One chunk, inside `shard_map` so that each device runs its own slice: each
-    element's problem as `simulate` sets it up (`vmap`), the slice integrated by a pool
-    of `lanes` lanes (`integrate_pool`, the steps of `diffeqsolve`), and each element's
-    `Trajectory` assembled as `simulate` does. Returns the batched `Trajectory` (its
+def _run_chunk(
+    elements: _Elements, counts, shared: tuple, options: SimulationOptions, mesh: Mesh, lanes: int
+):
+    """One chunk, inside `shard_map` so that each device runs its own slice: the slice
+    integrated by a pool of `lanes` lanes (`integrate_pool`, the steps of `diffeqsolve`),
+    and each element's `Trajectory` assembled as `simulate` does. `shared` holds the
+    system and control where they are not batched. Returns the batched `Trajectory` (its
     non-array parts are static outputs of the jit)."""
-    b_arr, b_static = eqx.partition(batched, eqx.is_array)
+    e_arr, e_static = eqx.partition(elements, eqx.is_array)
     s_arr, s_static = eqx.partition(shared, eqx.is_array)
     static_out = []
 
-    def local(b, count, s):
-        statics = []
-
-        def prepare(b):
-            a = _merge(eqx.combine(b, b_static), eqx.combine(s, s_static))
-            problem = _problem(a["system"], a["q0"], a["qdot0"], p0=a["p0"], inputs=a["inputs"], **kwargs)
-            arrays, static = eqx.partition(problem, eqx.is_array)
-            statics.append(static)  # trace-time side channel: the problem's static part
-            return arrays
-
-        arrays = jax.vmap(prepare)(b)
-        per = eqx.combine({k: arrays[k] for k in _PER_ELEMENT}, {k: statics[0][k] for k in _PER_ELEMENT})
-        common = [{k: v for k, v in tree.items() if k not in _PER_ELEMENT} for tree in (arrays, statics[0])]
-        common = eqx.combine(jax.tree.map(lambda x: x[0], common[0]), common[1])  # equal in every row
-        dynamics, stabilization = common["dynamics"], common["stabilization"]
-        N = per["y0"].shape[-1] // 2  # y = (q, q̇) or (q, p)
+    def local(e, count, s):
+        e = eqx.combine(e, e_static)
+        shared_system, shared_control = eqx.combine(s, s_static)
+        Q = e.y0.shape[0]
+        spread = lambda x: jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (Q,) + leaf.shape), x)  # noqa: E731
+        system = e.system if e.system is not None else spread(shared_system)
+        control = e.control if e.control is not None else spread(shared_control)
+        problem = SimulationProblem(system, control, e.y0, e.signs, options)
+        dynamics, N = problem.dynamics, e.y0.shape[-1] // 2  # y = (q, q̇) or (q, p)
 
         def vector_field(t, y, args):
-            return dynamics(t, y, (args[0], args[1], stabilization))
+            return dynamics(t, y, (args[0], args[1], options.stabilization))
 
         def condition(t, y, args):
-            return singularity_condition(args[0], y, N, args[2], dynamics.linear_solver)
+            return singularity_condition(args[0], y, N, args[2], options.linear_solver)
 
         saved = integrate_pool(
             vector_field,
-            condition if common["stop_at_singularity"] else None,
+            condition if options.stop_at_singularity else None,
             SINGULARITY_ROOT_FINDER,
-            common["solver"],
-            common["controller"],
-            common["t0"],
-            common["t1"],
-            common["ts"],
-            common["dt0"],
-            common["max_steps"],
-            per["y0"],
-            (per["system"], per["inputs"], per["signs"]),
-            min(lanes, per["y0"].shape[0]),
+            options.solver,
+            options.stepsize_controller,
+            options.t0,
+            options.t1,
+            options.ts,
+            options.dt0,
+            options.max_steps,
+            e.y0,
+            (system, control, e.signs),
+            min(lanes, Q),
             count=count[0],
         )
 
-        def assemble(system, inputs, y0, signs, saved_ts, saved_ys, code, num_steps):
-            trajectory = _assemble(
-                dynamics, system, inputs, y0, common["ts"], stabilization, signs, saved_ts, saved_ys, code,
-                num_steps,
-            )  # fmt: skip
+        def assemble(system, control, y0, signs, saved_ts, saved_ys, code, num_steps):
+            one = SimulationProblem(system, control, y0, signs, options)
+            trajectory = assemble_trajectory(one, saved_ts, saved_ys, code, num_steps)
             arrays, static = eqx.partition(trajectory, eqx.is_array)
-            static_out.append(static)  # the Trajectory's static part
+            static_out.append(static)  # trace-time side channel: the Trajectory's static part
             return arrays
 
-        return eqx.filter_vmap(assemble)(per["system"], per["inputs"], per["y0"], per["signs"], *saved)
+        return eqx.filter_vmap(assemble)(system, control, e.y0, e.signs, *saved)
 
     sharded = jax.shard_map(
         local, mesh=mesh, in_specs=(P(_AXIS), P(_AXIS), P()), out_specs=P(_AXIS), check_vma=False
     )
-    arrays = sharded(b_arr, counts, s_arr)
+    arrays = sharded(e_arr, counts, s_arr)
     return eqx.combine(arrays, static_out[0])
 
 
@@ -289,14 +236,15 @@ def simulate_batch(
     qdot0=None,
     *,
     p0=None,
-    inputs=None,
+    control: AbstractInput | None = None,
+    inputs: AbstractInput | None = None,
     batch: str | Iterable[str] | None = None,
     chunk_size: int | None = None,
     progress: bool = True,
     devices: Sequence[jax.Device] | None = None,
     cost_hint=None,
     lanes: int = DEFAULT_LANES,
-    **simulate_kwargs,
+    **options,
 ) -> Trajectory:
     """Simulate a batch of trajectories, each as `jaxsnake.simulate` would, jit-compiled
     once, in chunks, sharded over devices and integrated by a pool of lanes.
@@ -308,7 +256,8 @@ def simulate_batch(
     `simulate` on element i to round-off.
 
     **Which arguments are batched** (`batch`): a name or a sequence of names among
-    `"system"`, `"q0"`, `"qdot0"`, `"p0"`, `"inputs"`. A batched argument is a PyTree
+    `"system"`, `"q0"`, `"qdot0"`, `"p0"`, `"control"` (`"inputs"` is its deprecated
+    former name). A batched argument is a PyTree
     every array leaf of which has a leading batch axis of the same size B (e.g. a
     `Snakeboard(SnakeboardParams(m=ms, r=rs, J0=..., J1=...))` with `ms.shape == (B,)`, a
     `PrescribedShape(SinusoidalGait(amplitude=(B, 2), omega=(B, 2), phase=(B, 2)))`);
@@ -318,7 +267,7 @@ def simulate_batch(
     `q0`, `qdot0`, `p0` that are given with two dimensions (B, N).
 
     **Arguments:**
-    - `system`, `q0`, `qdot0`, `p0`, `inputs`: as for `simulate`, with a batch axis where
+    - `system`, `q0`, `qdot0`, `p0`, `control`: as for `simulate`, with a batch axis where
       batched.
     - `chunk_size`: trajectories per call (default `DEFAULT_CHUNK_SIZE`, at most B),
       rounded up to a multiple of the number of devices; it bounds the memory of the
@@ -337,66 +286,56 @@ def simulate_batch(
       integrated costliest first, which keeps the lanes busy to the end of each chunk,
       and each chunk is dealt to the devices back and forth (`_deal`) so that they get
       similar shares. Results come back in the original order, unchanged.
-    - `**simulate_kwargs`: everything else `simulate` takes (`t1`, `t0`, `ts`, `model`,
-      `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`, `adjoint`,
-      `max_steps`, `stop_at_singularity`, `stabilization`, `linear_solver`), shared by
-      all elements. `linear_solver="schur"` is several times faster in a batch on CPU.
+    - `**options`: the `SimulationOptions` that `simulate` takes (`t1`, `t0`, `ts`,
+      `model`, `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`, `dt0`,
+      `adjoint`, `max_steps`, `stop_at_singularity`, `stabilization`, `linear_solver`;
+      not `progress_meter`), shared by all elements and checked as `simulate` checks
+      them. `linear_solver="schur"` is several times faster in a batch on CPU.
 
     **Returns:** a `Trajectory` each array leaf of which has a leading axis B (element i
     equals `simulate` on element i of the batched arguments, to round-off).
 
     **Raises:** `ValueError` for an unknown or missing batched argument, batched leaves
     with different leading sizes or without a batch axis, an empty batch, a non-positive
-    `chunk_size` or `lanes`, a constant step size without `dt0`, a `cost_hint` of the
-    wrong shape, initial data with NaN/inf, a singular or (nonholonomic) inconsistent
-    initial state (naming the first bad element), and everything `simulate` raises.
+    `chunk_size` or `lanes`, a `cost_hint` of the wrong shape, and everything `simulate`
+    raises, through the same checks (`_problem`), naming the first bad element.
     """
-    for name in simulate_kwargs:
-        if name in _NOT_ALLOWED:
-            raise ValueError(f"simulate_batch does not take {name}=")
-    if "t1" not in simulate_kwargs:
+    control = control_argument(control, inputs)
+    if "progress_meter" in options:
+        raise ValueError("simulate_batch does not take progress_meter= (it shows progress=)")
+    if "t1" not in options:
         raise ValueError("simulate_batch needs the final time t1=")
-    if qdot0 is None and p0 is None:
-        raise ValueError("give the initial velocities qdot0 or the initial momenta p0")
-    if qdot0 is not None and p0 is not None:
-        raise ValueError("give qdot0 or p0, not both")
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    if int(lanes) != lanes or lanes < 1:
+    if isinstance(lanes, bool) or int(lanes) != lanes or lanes < 1:
         raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
-    controller = simulate_kwargs.get("stepsize_controller")
-    if controller is not None and not isinstance(controller, diffrax.AbstractAdaptiveStepSizeController):
-        if simulate_kwargs.get("dt0") is None:
-            raise ValueError("a stepsize_controller that is not adaptive needs dt0=")
+    options = SimulationOptions(**options)
     args = dict(
-        system=_as_system(system),
-        q0=_float_array(q0),
-        qdot0=_float_array(qdot0),
-        p0=_float_array(p0),
-        inputs=inputs,
+        system=as_system_or_raise(system),
+        q0=as_float(q0),
+        qdot0=as_float(qdot0),
+        p0=as_float(p0),
+        control=control,
     )
     names = _batched_names(batch, args)
     B = _batch_size(args, names)
-    _check_initial(args, names, simulate_kwargs)
+    elements = _prepare(args, names, options)
 
     mesh = _make_mesh(devices)
     ndev = mesh.devices.size
     chunk = min(B, DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size))
     chunk = ndev * math.ceil(chunk / ndev)
 
-    kwargs = dict(simulate_kwargs)
     b_sharding = NamedSharding(mesh, P(_AXIS))
     r_sharding = NamedSharding(mesh, P())
-    arrays, static = eqx.partition(args, eqx.is_array)
-    host = jax.tree.map(np.asarray, {n: arrays[n] for n in names})
+    arrays, static = eqx.partition(elements, eqx.is_array)
+    host = jax.tree.map(np.asarray, arrays)
     order = _order(cost_hint, args, B)
     if order is not None:
         host = jax.tree.map(lambda x: x[order], host)
-    shared = {
-        n: eqx.combine(jax.tree.map(lambda x: _to_global(x, r_sharding), arrays[n]), static[n])
-        for n in BATCHABLE
-        if n not in names
-    }
+    shared = tuple(None if n in names else args[n] for n in ("system", "control"))
+    s_arr, s_static = eqx.partition(shared, eqx.is_array)
+    shared = eqx.combine(jax.tree.map(lambda x: _to_global(x, r_sharding), s_arr), s_static)
     deal = _deal(chunk, ndev)
     undeal = np.argsort(deal)
 
@@ -404,7 +343,7 @@ def simulate_batch(
         part = jax.tree.map(lambda x: _to_global(_slice_pad(x[start:stop], chunk)[deal], b_sharding), host)
         # the padding comes last on every device, which skips it
         counts = (deal < stop - start).reshape(ndev, -1).sum(axis=1).astype(np.int32)
-        return {n: eqx.combine(part[n], static[n]) for n in names}, _to_global(counts, b_sharding)
+        return eqx.combine(part, static), _to_global(counts, b_sharding)
 
     from tqdm.auto import tqdm
 
@@ -413,7 +352,7 @@ def simulate_batch(
         for start in range(0, B, chunk):
             stop = min(start + chunk, B)
             part, counts = chunk_args(start, stop)
-            out = _run_chunk(part, counts, shared, kwargs, mesh, lanes)
+            out = _run_chunk(part, counts, shared, options, mesh, lanes)
             arrays, template = eqx.partition(out, eqx.is_array)
             pieces.append(jax.tree.map(lambda x: _to_host(x)[undeal][: stop - start], arrays))
             bar.update(stop - start)
@@ -424,6 +363,9 @@ def simulate_batch(
         return jnp.asarray(x if inverse is None else x[inverse])
 
     return eqx.combine(jax.tree.map(gather, *pieces), template)
+
+
+with_options_signature(simulate_batch)
 
 
 def _order(cost_hint, args: dict, B: int):

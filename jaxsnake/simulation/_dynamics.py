@@ -9,10 +9,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import mechanics
-from .inputs import AbstractTorque, PrescribedShape, signal_derivatives
-from .mechanics._linalg import block_det, block_solve
-from .systems import AbstractSystem, coordinate_index, input_matrix, num_constraints, num_coordinates
+from .. import mechanics
+from ..inputs import AbstractTorque, PrescribedShape, signal_derivatives
+from ..systems import AbstractSystem, coordinate_index, input_matrix, num_constraints, num_coordinates
 
 MODELS = ("extended", "nonholonomic")
 FORMULATIONS = ("lagrangian", "hamiltonian")
@@ -43,7 +42,7 @@ def system_matrix(system: AbstractSystem, q):
 
 
 class Dynamics(eqx.Module):
-    """The ODE vector field y' = f(t, y, args) with args = (system, inputs, α).
+    """The ODE vector field y' = f(t, y, args) with args = (system, control, α).
 
     Only static metadata lives here, so equal configurations share one compilation.
     `linear_solver` ("lu" or "schur", see `mechanics._linalg`) picks how the mass or
@@ -62,71 +61,54 @@ class Dynamics(eqx.Module):
         if self.linear_solver == "lu":
             return None
         n = num_coordinates(system)
-        return lambda K, rhs: block_solve(K, rhs, n)
+        return lambda K, rhs: mechanics.block_solve(K, rhs, n)
 
     def split(self, system, y):
         N = model_dimension(system, self.model)
         return y[:N], y[N:]
 
-    def solve(self, t, Q, Qdot, system, inputs, stabilization):
-        """q̈ and the multipliers: (λ of the constraints, torques of a prescribed shape)."""
+    def solve(self, t, Q, Qdot, system, control, stabilization):
+        """q̈ and the multipliers (λ of the constraints, then the torques of a prescribed
+        shape) by `mechanics.lagrange_dalembert` on the model's Lagrangian: the
+        nonholonomic model adds W(q) (1.47); a prescribed shape adds Bᵀq̈ = s̈, whose
+        multipliers are the input torques (F = B u)."""
         n = num_coordinates(system)
-        N = Q.shape[0]
-        L = model_lagrangian(system, self.model)
-        M, f = mechanics.euler_lagrange_terms(L, Q, Qdot)
-        B = jnp.asarray(input_matrix(system, N), Q.dtype)
-        if isinstance(inputs, AbstractTorque):
-            f = f + B @ inputs(t, Q[:n], Qdot[:n])
-        rows, rhs = [], []
-        if self.model == "nonholonomic":
-            W = system.constraint_forms(Q)
-            rows.append(W)
-            rhs.append(
-                -mechanics.constraint_drift(system.constraint_forms, Q, Qdot) - stabilization * (W @ Qdot)
-            )
-        if isinstance(inputs, PrescribedShape):
-            # The prescribed motion B^T q̈ = s̈ is one more linear constraint whose
-            # multipliers are exactly the input torques (F = B u).
-            _, _, sddot = signal_derivatives(inputs.signal, t)
-            rows.append(B.T)
-            rhs.append(sddot)
-        fast = self.matrix_solve(system)
-        if not rows:
-            solve = jnp.linalg.solve if fast is None else fast
-            return solve(M, f), jnp.zeros(0, Q.dtype)
-        A, b = jnp.concatenate(rows), jnp.concatenate(rhs)
-        if fast is None:
-            return mechanics.saddle_point_solve(M, f, A, b, check=False)
-        k = A.shape[0]
-        K = jnp.block([[M, -A.T], [A, jnp.zeros((k, k), M.dtype)]])
-        sol = fast(K, jnp.concatenate([f, b]))
-        return sol[:N], sol[N:]
+        B = jnp.asarray(input_matrix(system, Q.shape[0]), Q.dtype)
+        force = B @ control(t, Q[:n], Qdot[:n]) if isinstance(control, AbstractTorque) else None
+        prescribed = None
+        if isinstance(control, PrescribedShape):
+            _, _, sddot = signal_derivatives(control.signal, t)
+            prescribed = (B.T, sddot)
+        return mechanics.lagrange_dalembert(
+            model_lagrangian(system, self.model),
+            system.constraint_forms if self.model == "nonholonomic" else None,
+            Q,
+            Qdot,
+            force,
+            stabilization=stabilization,
+            prescribed=prescribed,
+            check=False,
+            solve=self.matrix_solve(system),
+        )
 
     def __call__(self, t, y, args):
-        system, inputs, stabilization = args
+        system, control, stabilization = args
         if self.formulation == "hamiltonian":
             Q, P = self.split(system, y)
             L = model_lagrangian(system, self.model)
             solve = self.matrix_solve(system)
             H = mechanics.hamiltonian(L, solve=solve)
             force = None
-            if isinstance(inputs, AbstractTorque):
+            if isinstance(control, AbstractTorque):
                 n = num_coordinates(system)
                 Qdot = mechanics.velocities(L, Q, P, check=False, solve=solve)
                 B = jnp.asarray(input_matrix(system, Q.shape[0]), Q.dtype)
-                force = B @ inputs(t, Q[:n], Qdot[:n])
+                force = B @ control(t, Q[:n], Qdot[:n])
             Qdot, Pdot = mechanics.hamiltons_equations(H, Q, P, force)
             return jnp.concatenate([Qdot, Pdot])
         Q, Qdot = self.split(system, y)
-        Qddot, _ = self.solve(t, Q, Qdot, system, inputs, stabilization)
+        Qddot, _ = self.solve(t, Q, Qdot, system, control, stabilization)
         return jnp.concatenate([Qdot, Qddot])
-
-
-def signed_hadamard_ratio(A):
-    """det A / Πᵢ‖Aᵢ‖ ∈ [−1, 1]: zero iff A is singular, invariant under row scaling (so
-    independent of units), and it changes sign where det A has a simple zero."""
-    sign, logdet = jnp.linalg.slogdet(A)
-    return sign * jnp.exp(logdet - jnp.sum(jnp.log(jnp.linalg.norm(A, axis=-1))))
 
 
 def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu"):
@@ -134,25 +116,19 @@ def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu")
     constraint one-forms lose rank and where the system matrix K(q) is singular.
 
     The matrix indicator is the signed ratio det K / Π‖Kᵢ‖, which changes sign at
-    simple zeros of det K (φ = ±60° for the thesis snakeboard (2.25)). A system that
-    defines `constraint_rank_indicator(q)` (the snakeboard: cos φ) provides a rank
-    indicator that changes sign through the rank loss; otherwise the non-negative
-    Gram ratio det(WWᵀ)/Π‖ωᵃ‖² is used. `linear_solver="schur"` computes det K by the
-    Schur complement (`mechanics._linalg.block_det`) instead of an LU factorisation.
+    simple zeros of det K (φ = ±60° for the thesis snakeboard (2.25)). The rank
+    indicator is the system's `constraint_rank_indicator(q)` (the snakeboard: cos φ,
+    which changes sign through the rank loss). `linear_solver="schur"` computes det K
+    by the Schur complement (`mechanics.block_det`) instead of an LU factorisation.
     """
     n = num_coordinates(system)
-    W = system.constraint_forms(q[:n])
-    if hasattr(system, "constraint_rank_indicator"):
-        rank = system.constraint_rank_indicator(q[:n])
-    elif W.shape[0] == 0:
-        rank = jnp.ones((), q.dtype)
-    else:
-        rank = signed_hadamard_ratio(W @ W.T)
+    rank = system.constraint_rank_indicator(q[:n])
     K = system_matrix(system, q)
     if linear_solver == "schur":
-        return rank, block_det(K, n) / jnp.prod(jnp.linalg.norm(K, axis=-1))
-    return rank, signed_hadamard_ratio(K)
+        return rank, mechanics.block_det(K, n) / jnp.prod(jnp.linalg.norm(K, axis=-1))
+    return rank, mechanics.signed_hadamard_ratio(K)
 
 
 def shape_indices(system) -> np.ndarray:
-    return coordinate_index(system, system.inputs)
+    """Indices of the actuated coordinates (those a prescribed shape moves)."""
+    return coordinate_index(system, system.actuated)

@@ -6,10 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from . import mechanics
+from .. import mechanics
+from ..inputs import AbstractInput, AbstractTorque, PrescribedShape
+from ..systems import AbstractSystem, coordinate_index, multiplier_names, num_coordinates
 from ._dynamics import model_lagrangian
-from .inputs import AbstractInput
-from .systems import AbstractSystem, coordinate_index, multiplier_names, num_coordinates
+from ._events import singularity_margins, status
 
 STATUS_NAMES = (
     "success",
@@ -36,7 +37,9 @@ class Trajectory(eqx.Module):
       (t1, or where it stopped); `valid` (T,): outputs at or before `t_stop`. Outputs
       after a stop are NaN;
     - `q_final`, `qdot_final`, `p_final` (N,): the state at `t_stop`;
-    - `num_steps`: accepted solver steps.
+    - `num_steps`: accepted solver steps;
+    - `system`, `control`: what was simulated (`inputs` is the deprecated name of
+      `control`); `model`, `formulation`: how.
     """
 
     ts: Float[Array, " T"]
@@ -53,7 +56,7 @@ class Trajectory(eqx.Module):
     p_final: Float[Array, " N"]
     num_steps: Int[Array, ""]
     system: AbstractSystem
-    inputs: AbstractInput | None
+    control: AbstractInput | None
     model: str = eqx.field(static=True)
     formulation: str = eqx.field(static=True)
 
@@ -70,8 +73,9 @@ class Trajectory(eqx.Module):
         return STATUS_NAMES[int(self.status)]
 
     @property
-    def succeeded(self) -> Bool[Array, ""]:
-        return self.status == 0
+    def inputs(self) -> AbstractInput | None:
+        """Deprecated name of `control`."""
+        return self.control
 
     def coordinate(self, name: str) -> Float[Array, " T"]:
         """The time series of the named coordinate, e.g. `traj.coordinate("theta")`."""
@@ -106,11 +110,72 @@ class Trajectory(eqx.Module):
         return self.p[..., np.asarray(idx, dtype=int)]
 
     def shape(self) -> Float[Array, "T m"]:
-        """The input (shape) coordinates, e.g. (ψ, φ) for the snakeboard."""
-        return self.q[..., coordinate_index(self.system, self.system.inputs)]
+        """The actuated (shape) coordinates, e.g. (ψ, φ) for the snakeboard."""
+        return self.q[..., coordinate_index(self.system, self.system.actuated)]
 
 
 def mask_after_stop(x, valid):
     """x with rows after the stop set to NaN (the rows are computed on safe values)."""
     mask = valid.reshape(valid.shape + (1,) * (x.ndim - 1))
     return jnp.where(mask, x, jnp.nan)
+
+
+def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Trajectory:
+    """The `Trajectory` of one integration of `problem` from what it saved: `saved_ts`
+    (T + 1,) and `saved_ys` (T + 1, D) in diffrax's layout for `SaveAt(ts=ts, t1=True)`,
+    the end `code` (`_events`) and the number of accepted steps."""
+    system, control, o = problem.system, problem.control, problem.options
+    dynamics, N, ts = problem.dynamics, problem.dimension, o.ts
+
+    # diffrax packs the saves: the ts reached first, then the t1 (or event) save, then
+    # inf. The last finite entry is the final state.
+    last = jnp.sum(jnp.isfinite(saved_ts)) - 1
+    t_stop = saved_ts[last]
+    y_final = saved_ys[last]
+    valid = jnp.arange(ts.shape[0]) < last
+    end = status(code, *singularity_margins(system, y_final, N, problem.signs, o.linear_solver))
+    ys = jnp.where(valid[:, None], saved_ys[:-1], problem.y0)
+    L = model_lagrangian(system, o.model)
+    n = num_coordinates(system)
+    shape = isinstance(control, PrescribedShape)
+
+    def observe(t, y):
+        Q, second = dynamics.split(system, y)
+        if o.formulation == "hamiltonian":
+            P = second
+            Qdot = mechanics.velocities(L, Q, P, check=False, solve=dynamics.matrix_solve(system))
+        else:
+            Qdot = second
+            P = mechanics.momenta(L, Q, Qdot)
+        mult = torques = None
+        if o.model == "nonholonomic" or shape:
+            _, mu = dynamics.solve(t, Q, Qdot, system, control, o.stabilization)
+            k = mu.shape[0] - (len(system.actuated) if shape else 0)
+            mult = mu[:k] if o.model == "nonholonomic" else None
+            torques = mu[k:] if shape else None
+        if isinstance(control, AbstractTorque):
+            torques = control(t, Q[:n], Qdot[:n])
+        return Q, Qdot, P, mult, torques
+
+    Q, Qdot, P, mult, torques = jax.vmap(observe)(ts, ys)
+    Qf, Qdotf, Pf, _, _ = observe(t_stop, y_final)
+    mask = lambda x: None if x is None else mask_after_stop(x, valid)  # noqa: E731
+    return Trajectory(
+        ts=ts,
+        q=mask(Q),
+        qdot=mask(Qdot),
+        p=mask(P),
+        multipliers=mask(mult),
+        torques=mask(torques),
+        status=end,
+        t_stop=t_stop,
+        valid=valid,
+        q_final=Qf,
+        qdot_final=Qdotf,
+        p_final=Pf,
+        num_steps=num_steps,
+        system=system,
+        control=control,
+        model=o.model,
+        formulation=o.formulation,
+    )

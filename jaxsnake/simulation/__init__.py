@@ -1,0 +1,38 @@
+"""Simulation: one checked problem, integrated once or for a whole batch.
+
+What lives where (one concept a file):
+- `_options.py`: `SimulationOptions`, the keyword arguments of `simulate` and
+  `simulate_batch` (times, model, formulation, solver settings), checked once;
+- `_problem.py`: `SimulationProblem` (system, control, initial state, options), made by
+  `make_problem` through the argument and initial-state checks shared by both entry
+  points;
+- `_dynamics.py`: the right-hand side of each model and formulation (`Dynamics`);
+- `_events.py`: the singularity event, the end codes and the status;
+- `_simulate.py`: `simulate` and `integrate` (one run, `diffeqsolve`);
+- `_pool.py`: the lane pool that integrates a batch (its state typed modules);
+- `_batch.py`: `simulate_batch` (chunks, sharding over devices and hosts);
+- `_trajectory.py`: the `Trajectory` result and its assembly from the saved states;
+- `_solvers.py`: `UnrolledRungeKutta` and the first step of an adaptive integration.
+
+Knows mechanics, systems and inputs; nothing of optimisation or plotting.
+"""
+
+from ._batch import simulate_batch as simulate_batch
+from ._dynamics import FORMULATIONS as FORMULATIONS
+from ._dynamics import MODELS as MODELS
+from ._dynamics import Dynamics as Dynamics
+from ._dynamics import model_dimension as model_dimension
+from ._dynamics import model_lagrangian as model_lagrangian
+from ._dynamics import singularity_indicators as singularity_indicators
+from ._dynamics import system_matrix as system_matrix
+from ._options import SimulationOptions as SimulationOptions
+from ._pool import integrate_pool as integrate_pool
+from ._problem import SimulationProblem as SimulationProblem
+from ._problem import make_problem as make_problem
+from ._simulate import integrate as integrate
+from ._simulate import simulate as simulate
+from ._solvers import UnrolledRungeKutta as UnrolledRungeKutta
+from ._solvers import initial_step as initial_step
+from ._trajectory import STATUS_NAMES as STATUS_NAMES
+from ._trajectory import Trajectory as Trajectory
+from ._trajectory import mask_after_stop as mask_after_stop

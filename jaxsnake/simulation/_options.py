@@ -1,0 +1,147 @@
+"""`SimulationOptions`: how to integrate — times, model, formulation, solver settings —
+checked once and shared by `simulate`, `simulate_batch` and the gradient code."""
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..mechanics import as_float, check_linear_solver, is_concrete
+
+MODELS = ("extended", "nonholonomic")
+FORMULATIONS = ("lagrangian", "hamiltonian")
+
+
+def _check_times(t0, t1, ts):
+    if is_concrete(t0, t1):
+        t0_, t1_ = float(t0), float(t1)
+        if not (np.isfinite(t0_) and np.isfinite(t1_)):
+            raise ValueError(f"t0 and t1 must be finite, got t0={t0_}, t1={t1_}")
+        if t1_ <= t0_:
+            raise ValueError(f"t1 must be greater than t0, got t0={t0_}, t1={t1_}")
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts must be a non-empty vector of output times, got shape {ts.shape}")
+    if is_concrete(ts, t0, t1):
+        a = np.asarray(ts)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("output times ts contain NaN or inf")
+        if np.any(np.diff(a) <= 0):
+            raise ValueError("output times ts must be strictly increasing")
+        if a[0] < float(t0) or a[-1] > float(t1):
+            raise ValueError(
+                f"output times ts must lie in [t0, t1] = [{float(t0)}, {float(t1)}], got [{a[0]}, {a[-1]}]"
+            )
+
+
+def _check_positive_finite(name: str, value, allow_zero: bool = False):
+    if value is None or not is_concrete(value):
+        return
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != ():
+        raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
+    v = float(arr)
+    if not (np.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
+        raise ValueError(f"{name} must be {'non-negative' if allow_zero else 'positive'} and finite, got {v}")
+
+
+class SimulationOptions(eqx.Module):
+    """How a simulation integrates: the arguments of `simulate` other than the system, the
+    initial state and the control (and, for a batch, shared by every element).
+
+    **Arguments:**
+    - `t1`, `t0`: time span [s]; `ts`: output times in [t0, t1] (default 101 evenly
+      spaced).
+    - `model`: `"extended"` (the thesis's L₁ (2.7)–(2.8), λ as coordinates) or
+      `"nonholonomic"` (Lagrange–d'Alembert (1.47)).
+    - `formulation`: `"lagrangian"` (state (q, q̇), (2.10)) or `"hamiltonian"` (state
+      (q, p), (2.29); extended model only).
+    - `solver`, `stepsize_controller`, `adjoint`, `dt0`, `max_steps`, `progress_meter`:
+      passed to `diffrax.diffeqsolve`; defaults Tsit5 and a PID controller at
+      `rtol` = `atol` = 1e-10, and for `dt0` the controller's initial-step selection.
+    - `stop_at_singularity`: stop, by a diffrax event located by bisection, where the
+      constraints lose rank or the system matrix (2.27) becomes singular.
+    - `stabilization`: Baumgarte α ≥ 0 [1/s] of the nonholonomic model.
+    - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`) or `"schur"` (the
+      saddle-point matrices by the Schur complement in elementwise operations, several
+      times faster in a batch on CPU; needs non-vanishing leading principal minors of M).
+
+    **Raises:** `ValueError` for t1 ≤ t0 or non-finite times, output times outside
+    [t0, t1] or not increasing, non-positive tolerances, a non-positive `dt0`, a
+    `max_steps` that is not a positive integer, a negative or non-finite
+    `stabilization`, an unknown model, formulation or linear solver, the Hamiltonian
+    formulation of the nonholonomic model, and a constant step size without `dt0`.
+    """
+
+    t0: Float[Array, ""]
+    t1: Float[Array, ""]
+    ts: Float[Array, " T"]
+    stabilization: Float[Array, ""]
+    solver: diffrax.AbstractSolver
+    stepsize_controller: diffrax.AbstractStepSizeController
+    adjoint: diffrax.AbstractAdjoint
+    progress_meter: diffrax.AbstractProgressMeter
+    dt0: float | None
+    model: str = eqx.field(static=True)
+    formulation: str = eqx.field(static=True)
+    linear_solver: str = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    stop_at_singularity: bool = eqx.field(static=True)
+
+    def __init__(
+        self,
+        *,
+        t1,
+        t0=0.0,
+        ts=None,
+        model: str = "extended",
+        formulation: str = "lagrangian",
+        solver: diffrax.AbstractSolver | None = None,
+        stepsize_controller: diffrax.AbstractStepSizeController | None = None,
+        rtol: float = 1e-10,
+        atol: float = 1e-10,
+        dt0=None,
+        adjoint: diffrax.AbstractAdjoint | None = None,
+        max_steps: int = 16384,
+        stop_at_singularity: bool = True,
+        stabilization: float = 1.0,
+        progress_meter: diffrax.AbstractProgressMeter | None = None,
+        linear_solver: str = "lu",
+    ):
+        if model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        if formulation == "hamiltonian" and model != "extended":
+            raise ValueError("the hamiltonian formulation is available for the extended model only")
+        check_linear_solver(linear_solver)
+        for name, tol in (("rtol", rtol), ("atol", atol)):
+            _check_positive_finite(name, tol)
+        _check_positive_finite("dt0", dt0)
+        _check_positive_finite("stabilization", stabilization, allow_zero=True)
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        if stepsize_controller is not None and not isinstance(
+            stepsize_controller, diffrax.AbstractAdaptiveStepSizeController
+        ):
+            if dt0 is None:
+                raise ValueError("a stepsize_controller that is not adaptive needs dt0=")
+        self.t0 = as_float(t0)
+        self.t1 = as_float(t1)
+        self.ts = jnp.linspace(self.t0, self.t1, 101) if ts is None else as_float(ts)
+        _check_times(self.t0, self.t1, self.ts)
+        self.stabilization = as_float(stabilization)
+        self.solver = diffrax.Tsit5() if solver is None else solver
+        self.stepsize_controller = (
+            diffrax.PIDController(rtol=rtol, atol=atol)
+            if stepsize_controller is None
+            else stepsize_controller
+        )
+        self.adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+        self.progress_meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter
+        self.dt0 = dt0
+        self.model = model
+        self.formulation = formulation
+        self.linear_solver = linear_solver
+        self.max_steps = int(max_steps)
+        self.stop_at_singularity = bool(stop_at_singularity)

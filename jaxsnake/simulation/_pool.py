@@ -1,0 +1,395 @@
+"""A pool of integration lanes for a batch: each lane integrates one element of a queue
+and, when that element ends, takes the next one.
+
+A `vmap` of `diffrax.diffeqsolve` runs every element for as many steps as the slowest
+element of its chunk needs; in the thesis benchmark (issue 4 §1) half the work of a
+chunked batch was spent on elements that had already ended. Here a lane that ends is
+refilled at once, so the work is the sum of the elements' steps, not the chunk's
+maximum times its width.
+
+The steps are diffrax's own, taken in the order of `diffeqsolve`'s loop:
+`solver.step`, `controller.adapt_step_size` (with the same clipping to t1), the solver's
+dense interpolation at the output times, the event's sign test after every step and
+`optimistix.root_find` on the last step's interpolant. Each element's saved values
+therefore equal those of `diffeqsolve` with `SaveAt(ts=ts, t1=True)` to round-off (the
+batch tests check 1e-12). Forward only: the pool is not differentiable (use `simulate`
+for gradients).
+"""
+
+import dataclasses
+from collections.abc import Callable
+
+import diffrax
+import equinox as eqx
+import equinox.internal as eqxi
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int, PyTree
+
+from ._events import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_OTHERWISE, ENDED_SUCCESSFULLY
+from ._solvers import initial_step
+
+NARROWING = 8
+"""When the queue is empty and at most `lanes // NARROWING` lanes are still running, they
+move to a pool that narrow, and the last one to a pool of one lane."""
+
+
+def _select(pred, new, old):
+    """Leafwise `where(pred, new, old)`, `pred` broadcast along the trailing axes."""
+
+    def pick(a, b):
+        a = jnp.asarray(a)  # e.g. the FSAL flag, a Python bool after the first step
+        return jnp.where(jnp.reshape(pred, pred.shape + (1,) * (a.ndim - pred.ndim)), a, b)
+
+    return jax.tree.map(pick, new, old)
+
+
+def _narrowings(lanes: int) -> list[int]:
+    """The widths the pool narrows to, in turn."""
+    widths = []
+    for width in (lanes // NARROWING, 1):
+        if 1 <= width < (widths[-1] if widths else lanes):
+            widths.append(width)
+    return widths
+
+
+def _zeros(shape):
+    return jnp.zeros(shape.shape, shape.dtype)
+
+
+def _clip_floor(t1):
+    # diffeqsolve rounds a step end within 100 ULPs of t1 to t1
+    floor = t1
+    for _ in range(100):
+        floor = eqxi.prevbefore(floor)
+    return floor
+
+
+class Lane(eqx.Module):
+    """The state of one lane: the element it integrates (`e`; Q for an idle lane) and
+    that element's place in `diffeqsolve`'s loop."""
+
+    e: Int[Array, ""]
+    tprev: Float[Array, ""]
+    tnext: Float[Array, ""]
+    y: Float[Array, " D"]
+    solver_state: PyTree
+    controller_state: PyTree
+    k: Int[Array, ""]  # the next output time
+    steps: Int[Array, ""]
+    accepted: Int[Array, ""]
+    failed: Bool[Array, ""]
+    event: Bool[Array, ""]
+    keep: Bool[Array, ""]  # whether the last step was accepted
+    last: tuple  # the last step (tprev, tnext, dense output): outputs and the event root
+    value: Float[Array, ""] | None  # the event condition after the last step
+
+
+class Ends(eqx.Module):
+    """How each element ended (row Q takes the writes of lanes with nothing to record)."""
+
+    t: Float[Array, " Q+1"]
+    y: Float[Array, "Q+1 D"]
+    code: Int[Array, " Q+1"]
+    accepted: Int[Array, " Q+1"]
+    last: tuple | None  # each element's last step, for locating its event
+
+
+class PoolState(eqx.Module):
+    """The carry of the pool's while loops: the lanes, the output buffers (row Q: idle),
+    the end records and the number of elements taken from the queue."""
+
+    lanes: Lane
+    out_ts: Float[Array, "Q+1 T"]
+    out_ys: Float[Array, "Q+1 T D"]
+    ends: Ends
+    queued: Int[Array, ""]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Pool:
+    """The fixed data of one pool run and the steps of `diffeqsolve`'s loop on a lane.
+
+    A plain frozen dataclass, not a PyTree: it lives only at trace time, and its bound
+    methods are the bodies of the pool's while loops (hashed by identity)."""
+
+    vector_field: Callable
+    condition: Callable | None
+    root_finder: optx.AbstractRootFinder | None
+    solver: diffrax.AbstractSolver
+    controller: diffrax.AbstractStepSizeController
+    t0: Float[Array, ""]
+    t1: Float[Array, ""]
+    ts: Float[Array, " T"]
+    dt0: float | None
+    max_steps: int
+    y0s: Float[Array, "Q D"]
+    arg_arrays: PyTree
+    arg_static: PyTree
+    count: Int[Array, ""]
+    floor: Float[Array, ""]  # step ends above it are rounded to t1 (`_clip_floor`)
+
+    @property
+    def Q(self) -> int:
+        return self.y0s.shape[0]
+
+    @property
+    def term(self):
+        return diffrax.ODETerm(self.vector_field)
+
+    def element(self, e):
+        e = jnp.minimum(e, self.Q - 1)
+        return self.y0s[e], eqx.combine(jax.tree.map(lambda x: x[e], self.arg_arrays), self.arg_static)
+
+    def start(self, e) -> Lane:
+        """A lane's state at t0 for element e (`diffeqsolve`'s initial state)."""
+        y0, args = self.element(e)
+        term, solver, t0, t1 = self.term, self.solver, self.t0, self.t1
+        dtype = y0.dtype
+        step0 = initial_step(self.vector_field, solver, self.controller, t0, t1, y0, args, self.dt0)
+        order = solver.error_order(term)
+        tnext, cstate = self.controller.init(term, t0, t1, y0, step0, args, solver.func, order)
+        tnext = jnp.minimum(tnext, t1)
+        solver_state = solver.init(term, t0, tnext, y0, args)
+        shapes = eqx.filter_eval_shape(solver.step, term, t0, tnext, y0, args, solver_state, False)
+        t0_ = jnp.asarray(t0, dtype)
+        return Lane(
+            e=e,
+            tprev=t0_,
+            tnext=jnp.asarray(tnext, dtype),
+            y=y0,
+            solver_state=solver_state,
+            controller_state=cstate,
+            k=jnp.zeros((), jnp.int32),
+            steps=jnp.zeros((), jnp.int32),
+            accepted=jnp.zeros((), jnp.int32),
+            failed=jnp.zeros((), bool),
+            event=jnp.zeros((), bool),
+            keep=jnp.zeros((), bool),
+            last=(t0_, t0_, jax.tree.map(_zeros, shapes[2])),
+            value=None if self.condition is None else self.condition(t0, y0, args),
+        )
+
+    def running(self, lane: Lane):
+        return (lane.tprev < self.t1) & ~lane.failed & ~lane.event & (lane.steps < self.max_steps)
+
+    def step(self, lane: Lane) -> Lane:
+        """One pass of `diffeqsolve`'s loop body, but for the outputs."""
+        _, args = self.element(lane.e)
+        term, solver, t1 = self.term, self.solver, self.t1
+        tprev, tnext, y = lane.tprev, lane.tnext, lane.y
+        y1, y_error, dense, solver_state, solver_result = solver.step(
+            term, tprev, tnext, y, args, lane.solver_state, False
+        )
+        y_error = jnp.where(jnp.isnan(y_error), jnp.inf, y_error)
+        keep, new_tprev, new_tnext, _, cstate, cresult = self.controller.adapt_step_size(
+            tprev, tnext, y, y1, args, y_error, solver.error_order(term), lane.controller_state
+        )
+        new_tprev = jnp.minimum(new_tprev, t1)
+        clipped = jnp.where(keep, t1, new_tprev + 0.5 * (t1 - new_tprev))
+        new_tnext = jnp.where(new_tnext > self.floor, clipped, new_tnext)
+        y_new = jnp.where(keep, y1, y)
+        ok = diffrax.RESULTS.successful
+        failed = (keep & (solver_result != ok)) | (cresult != ok)
+        event, value = lane.event, lane.value
+        if self.condition is not None:
+            value = self.condition(new_tprev, y_new, args)
+            event = jnp.sign(lane.value) != jnp.sign(value)
+        return dataclasses.replace(
+            lane,
+            tprev=new_tprev,
+            tnext=new_tnext,
+            y=y_new,
+            solver_state=_select(keep, solver_state, lane.solver_state),
+            controller_state=cstate,
+            steps=lane.steps + 1,
+            accepted=lane.accepted + keep.astype(jnp.int32),
+            failed=lane.failed | failed,
+            keep=keep,
+            last=(tprev, tnext, dense),
+            event=event,
+            value=value,
+        )
+
+    def interpolate(self, last, t):
+        tprev, tnext, dense = last
+        return self.solver.interpolation_cls(t0=tprev, t1=tnext, **dense).evaluate(t)
+
+    def save_outputs(self, state: PoolState, active) -> PoolState:
+        """The output times in the lanes' last steps, written straight into the chunk's
+        buffers (row Q takes the writes of lanes with nothing to save)."""
+        ts, T, Q, lanes = self.ts, self.ts.shape[0], self.Q, state.lanes
+
+        def pending(k):
+            return active & lanes.keep & (k < T) & (ts[jnp.minimum(k, T - 1)] <= lanes.last[1])
+
+        def save(carry):
+            k, out_ts, out_ys = carry
+            now = pending(k)
+            t = ts[jnp.minimum(k, T - 1)]
+            rows = jnp.where(now, lanes.e, Q)
+            out_ts = out_ts.at[rows, k].set(t)
+            out_ys = out_ys.at[rows, k].set(jax.vmap(self.interpolate)(lanes.last, t))
+            return k + now.astype(jnp.int32), out_ts, out_ys
+
+        k, out_ts, out_ys = jax.lax.while_loop(
+            lambda c: jnp.any(pending(c[0])), save, (lanes.k, state.out_ts, state.out_ys)
+        )
+        return dataclasses.replace(state, lanes=dataclasses.replace(lanes, k=k), out_ts=out_ts, out_ys=out_ys)
+
+    def locate(self, e, last):
+        """The event time of element e by the root finder on the interpolant of its last
+        step, and the state there (as `diffeqsolve` after its loop)."""
+        _, args = self.element(e)
+        tprev, tnext, _ = last
+        sol = optx.root_find(
+            lambda t, _: self.condition(t, self.interpolate(last, t), args),
+            self.root_finder,
+            y0=tnext,
+            options=dict(lower=tprev, upper=tnext),
+            throw=False,
+        )
+        return sol.value, self.interpolate(last, sol.value), sol.result == optx.RESULTS.successful
+
+    def finish(self, lane: Lane):
+        """The final time, state and end code of a lane whose element has ended (an
+        event is located after the loop)."""
+        code = jnp.where(lane.failed, ENDED_OTHERWISE, ENDED_SUCCESSFULLY)
+        # the loop's condition still held when the step budget ran out
+        unfinished = (lane.tprev < self.t1) & ~lane.failed & ~lane.event
+        code = jnp.where(unfinished, ENDED_AT_MAX_STEPS, code)
+        return lane.tprev, lane.y, jnp.where(lane.event, ENDED_AT_EVENT, code)
+
+    def refill(self, state: PoolState, ended) -> PoolState:
+        """Record the lanes whose elements have ended and start them on the next ones."""
+        lanes, ends, Q = state.lanes, state.ends, self.Q
+        t_end, y_end, code = jax.vmap(self.finish)(lanes)
+        rows = jnp.where(ended, lanes.e, Q)
+        last = ends.last
+        if self.condition is not None:
+            last = jax.tree.map(lambda b, x: b.at[rows].set(x), ends.last, lanes.last)
+        ends = Ends(
+            t=ends.t.at[rows].set(t_end),
+            y=ends.y.at[rows].set(y_end),
+            code=ends.code.at[rows].set(code),
+            accepted=ends.accepted.at[rows].set(lanes.accepted),
+            last=last,
+        )
+        following = state.queued + jnp.cumsum(ended) - 1
+        following = jnp.where(following < self.count, following, Q)
+        fresh = jax.vmap(self.start)(following)
+        return dataclasses.replace(
+            state, lanes=_select(ended, fresh, lanes), ends=ends, queued=state.queued + jnp.sum(ended)
+        )
+
+    def body(self, state: PoolState) -> PoolState:
+        active = state.lanes.e < self.Q
+        state = dataclasses.replace(
+            state, lanes=_select(active, jax.vmap(self.step)(state.lanes), state.lanes)
+        )
+        state = self.save_outputs(state, active)
+        ended = active & ~jax.vmap(self.running)(state.lanes)
+        return jax.lax.cond(jnp.any(ended), self.refill, lambda s, _: s, state, ended)
+
+
+def integrate_pool(
+    vector_field: Callable,
+    condition: Callable | None,
+    root_finder,
+    solver: diffrax.AbstractSolver,
+    controller: diffrax.AbstractStepSizeController,
+    t0,
+    t1,
+    ts,
+    dt0,
+    max_steps: int,
+    y0s,
+    element_args,
+    lanes: int,
+    count=None,
+):
+    """Integrate Q initial value problems y' = f(t, y, args_e), y(t0) = y0_e, on a pool
+    of `lanes` lanes.
+
+    **Arguments:**
+    - `vector_field(t, y, args)`; `condition(t, y, args)` a scalar that ends the
+      integration where it changes sign (located by `root_finder`), or `None`.
+    - `solver`, `controller`, `dt0`, `max_steps`: as for `diffeqsolve`.
+    - `t0`, `t1` scalars, `ts` (T,) output times in [t0, t1].
+    - `y0s` (Q, D), `element_args` a PyTree whose array leaves have a leading axis Q.
+    - `count`: integrate only the first `count` elements (a traced integer; default Q),
+      the rest is padding whose outputs are left unset.
+    - `lanes`: elements integrated at once (1 ≤ lanes ≤ Q). Put the costliest elements
+      first: lanes are refilled in queue order, and the last elements to end finish in
+      a pool of `lanes // NARROWING` lanes, the very last in a pool of one.
+
+    **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
+    num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
+    `SaveAt(ts=ts, t1=True)` (outputs reached, then the final state, then inf).
+    """
+    Q, D = y0s.shape
+    T = ts.shape[0]
+    arg_arrays, arg_static = eqx.partition(element_args, eqx.is_array)
+    pool = _Pool(
+        vector_field, condition, root_finder, solver, controller, t0, t1, ts, dt0, max_steps, y0s,
+        arg_arrays, arg_static, Q if count is None else count, _clip_floor(t1),
+    )  # fmt: skip
+    dtype = y0s.dtype
+    first = jax.vmap(pool.start)(jnp.where(jnp.arange(lanes) < pool.count, jnp.arange(lanes), Q))
+    last = None
+    if condition is not None:
+        last = jax.tree.map(lambda x: jnp.zeros((Q + 1,) + x.shape[1:], x.dtype), first.last)
+    state = PoolState(
+        lanes=first,
+        out_ts=jnp.full((Q + 1, T), jnp.inf, dtype),
+        out_ys=jnp.full((Q + 1, T, D), jnp.inf, dtype),
+        ends=Ends(
+            t=jnp.zeros(Q + 1, dtype),
+            y=jnp.zeros((Q + 1, D), dtype),
+            code=jnp.zeros(Q + 1, jnp.int32),
+            accepted=jnp.zeros(Q + 1, jnp.int32),
+            last=last,
+        ),
+        queued=jnp.asarray(lanes),
+    )
+    for width in _narrowings(lanes):
+        # until the queue is empty and at most `width` lanes still run; they move on
+        # to a pool that narrow (a wide one would step all its lanes for each of their
+        # steps)
+
+        def wide(state, width=width):
+            active = state.lanes.e < Q
+            return jnp.any(active) & ((state.queued < pool.count) | (jnp.sum(active) > width))
+
+        state = jax.lax.while_loop(wide, pool.body, state)
+        keep = jnp.argsort(~(state.lanes.e < Q), stable=True)[:width]
+        state = dataclasses.replace(state, lanes=jax.tree.map(lambda x: x[keep], state.lanes))
+    state = jax.lax.while_loop(lambda s: jnp.any(s.lanes.e < Q), pool.body, state)
+    ends = state.ends
+    t_end, y_end, code = ends.t[:Q], ends.y[:Q], ends.code[:Q]
+    if condition is not None:
+        hit = code == ENDED_AT_EVENT
+        last = jax.tree.map(lambda x: x[:Q], ends.last)
+        t_root, y_root, found = jax.lax.cond(
+            jnp.any(hit),
+            lambda: jax.vmap(pool.locate)(jnp.arange(Q), last),
+            lambda: (t_end, y_end, jnp.ones(Q, bool)),
+        )
+        t_end = jnp.where(hit, t_root, t_end)
+        y_end = jnp.where(hit[:, None], y_root, y_end)
+        code = jnp.where(hit & ~found, ENDED_OTHERWISE, code)
+
+    # diffeqsolve's layout: the outputs up to the final time (those after an event's
+    # root are dropped), then the final state, then inf.
+    out_ts, out_ys = state.out_ts[:Q], state.out_ys[:Q]
+    after = out_ts > t_end[:, None]
+    out_ts = jnp.where(after, jnp.inf, out_ts)
+    out_ys = jnp.where(after[:, :, None], jnp.inf, out_ys)
+    saved_ts = jnp.concatenate([out_ts, jnp.full((Q, 1), jnp.inf, dtype)], axis=1)
+    saved_ys = jnp.concatenate([out_ys, jnp.full((Q, 1, D), jnp.inf, dtype)], axis=1)
+    k = jnp.sum(jnp.isfinite(out_ts), axis=1)
+    rows = jnp.arange(Q)
+    saved_ts = saved_ts.at[rows, k].set(t_end)
+    saved_ys = saved_ys.at[rows, k].set(y_end)
+    return saved_ts, saved_ys, code, ends.accepted[:Q]

@@ -1,0 +1,104 @@
+"""`simulate`: one trajectory of a `SimulationProblem`, integrated by `diffeqsolve`."""
+
+import inspect
+
+import diffrax
+import equinox as eqx
+
+from ..inputs import AbstractInput
+from ._events import end_code, singularity_event
+from ._options import SimulationOptions
+from ._problem import SimulationProblem, control_argument, make_problem
+from ._solvers import initial_step
+from ._trajectory import Trajectory, assemble_trajectory
+
+
+def simulate(
+    system,
+    q0,
+    qdot0=None,
+    *,
+    p0=None,
+    control: AbstractInput | None = None,
+    inputs: AbstractInput | None = None,
+    **options,
+) -> Trajectory:
+    """Integrate a mechanical system with diffrax.
+
+    **Models** (`model`):
+    - `"extended"`: the thesis's L₁ = L + λ̇·W(q)q̇ (2.7)–(2.8) with λ as coordinates; the
+      state has N = n + k coordinates (2.9). `formulation="lagrangian"` integrates
+      (q, q̇) with q̈ from the Euler–Lagrange equations (2.10) of L₁ by autodiff;
+      `formulation="hamiltonian"` integrates (q, p) by Hamilton's equations (2.29) with
+      H = ½ pᵀa⁻¹p (2.28).
+    - `"nonholonomic"`: Lagrange–d'Alembert (1.47), M q̈ = f + Wᵀλ + F with
+      W q̈ + Ẇ q̇ = −α W q̇ (α = `stabilization`, Baumgarte), state (q, q̇), N = n.
+
+    **Arguments:**
+    - `system`: an `AbstractSystem` (or `SnakeboardParams`, meaning `Snakeboard(params)`).
+    - `q0`, `qdot0`: initial coordinates and velocities, shape (N,) (for "extended" also
+      (n,), the λ's and λ̇'s then start at 0). Or `p0` (N,) instead of `qdot0`.
+    - `control`: `None`, a torque (`Torque`, `FeedbackTorque`) or a `PrescribedShape`
+      (whose coordinates then start on the prescribed motion; the torques it needs are
+      reported). `inputs=` is its deprecated former name.
+    - `**options`: the keyword arguments of `SimulationOptions` — `t1` (required), `t0`,
+      `ts`, `model`, `formulation`, `solver`, `stepsize_controller`, `rtol`, `atol`,
+      `dt0`, `adjoint`, `max_steps`, `stop_at_singularity`, `stabilization`,
+      `progress_meter`, `linear_solver` — documented there.
+
+    **Returns:** a `Trajectory`.
+
+    **Raises:** `ValueError` for a state of the wrong length or with NaN/inf, an
+    unsupported combination, an inconsistent nonholonomic initial velocity, a singular
+    initial configuration, and every bad option `SimulationOptions` names.
+    """
+    control = control_argument(control, inputs)
+    problem = make_problem(system, q0, qdot0, p0, control, options=SimulationOptions(**options))
+    return integrate(problem)
+
+
+@eqx.filter_jit
+def integrate(problem: SimulationProblem) -> Trajectory:
+    """The `Trajectory` of a checked problem, by `diffrax.diffeqsolve` with
+    `SaveAt(ts=ts, t1=True)` and the singularity event."""
+    o = problem.options
+    dynamics = problem.dynamics
+    args = (problem.system, problem.control, o.stabilization)
+    event = (
+        singularity_event(problem.dimension, problem.signs, o.linear_solver)
+        if o.stop_at_singularity
+        else None
+    )
+    dt0 = initial_step(dynamics, o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(dynamics),
+        o.solver,
+        o.t0,
+        o.t1,
+        dt0,
+        problem.y0,
+        args=args,
+        saveat=diffrax.SaveAt(ts=o.ts, t1=True),
+        stepsize_controller=o.stepsize_controller,
+        adjoint=o.adjoint,
+        event=event,
+        max_steps=o.max_steps,
+        throw=False,
+        progress_meter=o.progress_meter,
+    )
+    return assemble_trajectory(problem, sol.ts, sol.ys, end_code(sol.result), sol.stats["num_accepted_steps"])
+
+
+def with_options_signature(fn):
+    """Show `SimulationOptions`' keywords in `fn`'s signature (for `help` and notebooks),
+    in place of its `**options`; the keywords are defined once, there."""
+    sig = inspect.signature(fn)
+    own = [p for p in sig.parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    extra = [
+        p for name, p in inspect.signature(SimulationOptions.__init__).parameters.items() if name != "self"
+    ]
+    fn.__signature__ = sig.replace(parameters=own + extra)
+    return fn
+
+
+with_options_signature(simulate)
