@@ -1,4 +1,8 @@
-"""Inputs and gaits: torques or prescribed shape motions, as PyTrees of parameters."""
+"""Controls and gaits, as PyTrees of parameters: how controls enter a simulation
+(`_inputs.py`: `Torque`, `FeedbackTorque`, `PrescribedShape`) and the time signals they
+carry (`_signals.py`: `SinusoidalGait`, `FourierGait`, `ConstantSignal`; a new signal is a
+new class there). They act on a system's `actuated` coordinates but know no particular
+system: the snakeboard's gait presets live beside it, in `jaxsnake.systems`."""
 
 from ._inputs import AbstractInput as AbstractInput
 from ._inputs import AbstractTorque as AbstractTorque

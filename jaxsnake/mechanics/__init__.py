@@ -29,6 +29,7 @@ from ._lagrangian import mass_matrix as mass_matrix
 from ._lagrangian import momenta as momenta
 from ._lie import accessibility_rank as accessibility_rank
 from ._lie import bracket_fields as bracket_fields
+from ._lie import bracket_rank as bracket_rank
 from ._lie import lie_bracket as lie_bracket
 from ._lie import numerical_rank as numerical_rank
 from ._linalg import LINEAR_SOLVERS as LINEAR_SOLVERS

@@ -1,6 +1,7 @@
 """Lie brackets of vector fields and the rank of the distribution they generate, by
 forward-mode autodiff."""
 
+import warnings
 from collections.abc import Callable, Sequence
 
 import jax
@@ -59,7 +60,7 @@ def numerical_rank(vectors: Float[Array, "K n"], rtol: float = 1e-9) -> int:
     return int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
 
 
-def accessibility_rank(
+def bracket_rank(
     fields: Sequence[VectorField], x: Float[Array, " n"], depth: int, *, rtol: float = 1e-9
 ) -> int:
     """Rank at `x` of the distribution spanned by the fields and their Lie brackets up to
@@ -74,3 +75,14 @@ def accessibility_rank(
     x = jnp.asarray(x)
     vectors = jnp.stack([f(x) for _, f in bracket_fields(fields, depth)])
     return numerical_rank(vectors, rtol)
+
+
+def accessibility_rank(fields, x, depth, *, rtol: float = 1e-9) -> int:
+    """Deprecated name of `bracket_rank` (`jaxsnake.analysis.accessibility_rank` is the
+    one for a system)."""
+    warnings.warn(
+        "mechanics.accessibility_rank(fields, ...) is deprecated; use mechanics.bracket_rank",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return bracket_rank(fields, x, depth, rtol=rtol)

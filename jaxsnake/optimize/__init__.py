@@ -1,9 +1,13 @@
 """Gradients through trajectories and gait optimisation with optax.
 
-A `GaitProblem` fixes the board, model, input kind and horizon; objectives are
-composable functions of the `Trajectory`; `optimize_gait` runs any optax optimiser on
-them; `optimize_gait_constrained` adds equality constraints (a target pose) by the
-method of multipliers. `drive_task` and `park_task` are the two reference tasks.
+What lives where: `GaitProblem` (`_problem.py`) fixes the system, model, control kind and
+horizon; objectives (`_objectives.py`, one class each: a new objective is a new class
+there) are composable functions of the `Trajectory`; `Box` bounds (`_bounds.py`);
+`optimize_gait` runs any optax optimiser on them and `optimize_gait_constrained` adds
+equality constraints (a target pose) by the method of multipliers (`_optimize.py`); the
+two reference tasks, drive and park, with their problems, starts and solvers
+(`_tasks.py`: `solve_drive`, `solve_park`); `result.json` saving and loading
+(`_results.py`). Knows simulation and below; nothing of plotting or the CLI.
 """
 
 from ._bounds import Box as Box

@@ -120,7 +120,6 @@ class GridSearch(eqx.Module):
     best: Float[Array, "3"]
     value: Float[Array, ""]
     values: Float[Array, "a b c"]
-    axes: tuple
     num_simulations: int = eqx.field(static=True)
 
 
@@ -149,7 +148,6 @@ def drive_grid_search(
         best=jnp.asarray(grid[i]),
         value=jnp.asarray(values[i]),
         values=jnp.asarray(values.reshape(n_psi, n_phi, n_delta)),
-        axes=tuple(jnp.asarray(a) for a in axes),
         num_simulations=int(grid.shape[0]),
     )
 

@@ -126,31 +126,38 @@ def _pad(x, N):
     return x if x is None or x.shape[0] == N else jnp.concatenate([x, jnp.zeros(N - x.shape[0], x.dtype)])
 
 
-@eqx.filter_jit
 def initial_state(system, control, q0, qdot0, p0, options: SimulationOptions) -> InitialState:
-    """The `InitialState` of one element, compiled (eager autodiff of L takes tens of
-    milliseconds per call): velocities from `p0` if given, the actuated coordinates put
-    on a prescribed motion, y0 of the formulation and the diagnostics. Vmappable."""
+    """The `InitialState` of one element (vmappable): velocities from `p0` if given, the
+    actuated coordinates put on a prescribed motion, y0 of the formulation and the
+    diagnostics. Compiled once per model, formulation and linear solver (eager autodiff
+    of L takes tens of milliseconds per call), whatever the other options."""
+    return _initial_state(
+        system, control, q0, qdot0, p0, options.t0, options.model, options.formulation, options.linear_solver
+    )
+
+
+@eqx.filter_jit
+def _initial_state(system, control, q0, qdot0, p0, t0, model, formulation, linear_solver) -> InitialState:
     n = num_coordinates(system)
-    N = model_dimension(system, options.model)
+    N = model_dimension(system, model)
     q0, qdot0 = _pad(q0, N), _pad(qdot0, N)
-    L = model_lagrangian(system, options.model)
+    L = model_lagrangian(system, model)
     if p0 is not None:
         qdot0 = mechanics.velocities(L, q0, p0, check=False)
     if isinstance(control, PrescribedShape):
-        s, sdot, _ = signal_derivatives(control.signal, options.t0)
+        s, sdot, _ = signal_derivatives(control.signal, t0)
         idx = shape_indices(system)
         q0 = q0.at[idx].set(s)
         qdot0 = qdot0.at[idx].set(sdot)
-    if options.formulation == "hamiltonian":
+    if formulation == "hamiltonian":
         y0 = jnp.concatenate([q0, mechanics.momenta(L, q0, qdot0)])
     else:
         y0 = jnp.concatenate([q0, qdot0])
-    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0, options.linear_solver)))
+    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0, linear_solver)))
     rank, matrix = singularity_indicators(system, q0)
     W = system.constraint_forms(q0[:n])
     residual = jnp.zeros((), q0.dtype)
-    if options.model == "nonholonomic" and W.shape[0]:
+    if model == "nonholonomic" and W.shape[0]:
         residual = jnp.max(jnp.abs(W @ qdot0[:n])) / (1.0 + jnp.max(jnp.abs(qdot0)))
     return InitialState(y0, signs, jnp.abs(rank), jnp.abs(matrix), residual)
 
