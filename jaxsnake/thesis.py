@@ -12,12 +12,14 @@ This module is in the top layer (with plotting and the CLI); nothing depends on 
 """
 
 import csv
+import io
 from pathlib import Path
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ._files import atomic_write_text
 from ._simulate import simulate
 from ._trajectory import Trajectory
 from .systems import SnakeboardParams, initial_state_from_momenta
@@ -136,18 +138,20 @@ def reproduce_thesis(
 
 
 def _write(path: Path, columns, rows) -> Path:
-    with open(path, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(columns)
-        for row in rows:
-            writer.writerow([repr(float(v)) for v in row])
-    return path
+    # Atomic (temporary file + rename): an interrupted write never leaves half a CSV.
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer)
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([repr(float(v)) for v in row])
+    return atomic_write_text(path, buffer.getvalue())
 
 
 def write_thesis_csv(repro: ThesisReproduction, out_dir) -> tuple[Path, Path]:
     """Write `thesis_lagrangian.csv` (`LAGRANGIAN_COLUMNS`) and `thesis_hamiltonian.csv`
     (`HAMILTONIAN_COLUMNS`) into `out_dir` (created if missing), one row per output time,
-    full float64 precision. Rows after a stop hold NaN. Returns the two paths."""
+    full float64 precision. Rows after a stop hold NaN. Each file is written atomically
+    (temporary file, then renamed into place). Returns the two paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     lag, ham = repro.lagrangian, repro.hamiltonian

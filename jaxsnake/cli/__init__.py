@@ -1,15 +1,31 @@
 """The `jaxsnake` command line: `jaxsnake COMMAND --help` for each command.
 
-Each command lives in its own module with `add_parser(subparsers)` and `run(args)`.
-Errors print one line and exit with status 2.
+Each command lives in its own module with `add_parser(subparsers)` and `run(args)`; the
+commands that write files share `_output.OutputDir` (checked `--out`, `--force`, staged
+files, `manifest.json`). One exit-status table for every command:
+
+    0    success
+    1    a run stopped early (singular configuration, step limit); its outputs are written
+    2    bad usage: a bad option or value, or an `--out` that cannot be used
+    3    an I/O failure while writing the outputs
+    130  interrupted (SIGINT / Ctrl-C); the output folder is left as it was
+
+Every error is one line on stderr, `jaxsnake: error: ...`.
 """
 
 import argparse
 import importlib
+import os
 import sys
 
 # Command modules, in the order `jaxsnake --help` lists them.
 COMMANDS = ("thesis", "simulate", "optimize", "bench")
+
+EXIT_SUCCESS = 0
+EXIT_STOPPED_EARLY = 1
+EXIT_USAGE = 2
+EXIT_IO = 3
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(Exception):
@@ -29,13 +45,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(prefix: str, err: BaseException) -> str:
+    text = str(err).strip()
+    first = text.splitlines()[0] if text else type(err).__name__
+    return f"jaxsnake: {prefix}{first}"
+
+
 def main(argv=None) -> int:
+    """Run one command; returns its exit status (the table above).
+
+    Called as a program (`argv` None), an interrupt ends the process at once with status
+    130 (`os._exit`), without the interpreter's teardown, which can crash while XLA's
+    compiler threads are still running."""
+    as_program = argv is None
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(argv)
+        args.argv = ["jaxsnake", *argv]
         return int(args.run(args) or 0)
     except (UsageError, ValueError) as err:
-        print(f"jaxsnake: error: {err}".splitlines()[0], file=sys.stderr)
-        return 2
+        print(_one_line("error: ", err), file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as err:
+        name = f" {err.filename}" if getattr(err, "filename", None) else ""
+        reason = err.strerror or str(err) or type(err).__name__
+        print(f"jaxsnake: error: I/O failure{name}: {reason}".splitlines()[0], file=sys.stderr)
+        return EXIT_IO
+    except KeyboardInterrupt as err:
+        print(_one_line("interrupted: ", err) if str(err) else "jaxsnake: interrupted", file=sys.stderr)
+        if as_program:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(EXIT_INTERRUPTED)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

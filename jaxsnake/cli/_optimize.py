@@ -5,12 +5,14 @@
     jaxsnake optimize --task park --out runs/park2 --init runs/park/result.json
 
 Writes DIR/result.json (gait, model parameters, objective, final (x, y, θ)), DIR/loss.png,
-DIR/paths.png (before and after) and DIR/animation.gif.
+DIR/paths.png (before and after), DIR/animation.gif and DIR/manifest.json (written last).
+Exit status 1 if the optimised gait's trajectory stops early.
 """
 
 import math
 import sys
-from pathlib import Path
+
+from ._output import OutputDir, add_output_arguments
 
 TASKS = ("drive", "park")
 OPTIMIZERS = ("adam", "lbfgs")
@@ -23,7 +25,7 @@ def add_parser(subparsers):
         description=__doc__,
     )
     parser.add_argument("--task", required=True, choices=TASKS, help="which task")
-    parser.add_argument("--out", required=True, help="output directory")
+    add_output_arguments(parser)
     parser.add_argument("--iters", type=int, default=None, help="iterations (per outer step for park)")
     parser.add_argument("--outer", type=int, default=8, help="park: augmented-Lagrangian outer steps")
     parser.add_argument(
@@ -55,9 +57,6 @@ def _check(args):
         raise ValueError(f"--tol must be positive, got {args.tol}")
     if args.frames < 1:
         raise ValueError(f"--frames must be at least 1, got {args.frames}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a directory")
 
 
 def run(args) -> int:
@@ -65,12 +64,9 @@ def run(args) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    import equinox as eqx
-    import matplotlib.pyplot as plt
 
     from .. import optimize as opt
     from ..inputs import FourierGait, SinusoidalGait
-    from ..plotting import animate_board, plot_before_after, plot_loss_curve
 
     gait0 = None
     if args.init is not None:
@@ -81,6 +77,18 @@ def run(args) -> int:
                 f"--init {args.init} holds a {type(gait0).__name__}; "
                 f"task {args.task} needs a {wanted.__name__}"
             )
+    with OutputDir.open(args, "optimize") as out:
+        return _optimize_and_write(args, out, gait0)
+
+
+def _optimize_and_write(args, out, gait0) -> int:
+    """Optimise, write the files into `out` and commit; returns the exit status."""
+    import equinox as eqx
+    import matplotlib.pyplot as plt
+
+    from .. import optimize as opt
+    from ..plotting import animate_board, plot_before_after, plot_loss_curve
+
     problem = opt.task_problem(args.outputs, args.rtol)
     progress = not args.no_progress
     optimizer = args.optimizer or ("adam" if args.task == "drive" else "lbfgs")
@@ -123,8 +131,6 @@ def run(args) -> int:
 
     simulate = eqx.filter_jit(problem.simulate)
     before, after = simulate(start), simulate(result.gait)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     opt.save_result(
         out / "result.json",
         task=args.task,
@@ -146,10 +152,22 @@ def run(args) -> int:
     fig.savefig(out / "paths.png", dpi=100)
     plt.close(fig)
     animate_board(after, out / "animation.gif", frames=args.frames, title=f"{args.task}: optimised gait")
+    status = after.status_name
+    stopped = status != "success"
+    out.commit(
+        status="stopped_early" if stopped else "success",
+        detail=f"optimised gait: {status} at t = {float(after.t_stop):.17g} s; {result.stop_reason}",
+        exit_code=1 if stopped else 0,
+    )
     x, y, theta = (float(v) for v in after.q_final[:3])
     print(
         f"{args.task}: objective {objective:.6g}, final (x, y, θ) = ({x:.6g}, {y:.6g}, {theta:.6g}); "
-        f"wrote {out / 'result.json'}",
+        f"wrote {out.dest / 'result.json'}",
         file=sys.stdout,
     )
-    return 0
+    if stopped:
+        print(
+            f"jaxsnake: warning: the optimised gait's trajectory stops early ({status})",
+            file=sys.stderr,
+        )
+    return 1 if stopped else 0

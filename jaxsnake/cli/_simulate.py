@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._output import OutputDir, add_output_arguments
+
 PARAM_PRESETS = ("realistic", "thesis", "gait_study")
 PARAM_KEYS = ("m", "r", "J0", "J1", "J")
 GAIT_PRESETS = ("drive", "rotate", "park")
@@ -87,7 +89,8 @@ def add_parser(subparsers) -> None:
         description=(
             "Simulate the snakeboard from rest at the origin (heading 0) under a sinusoidal gait, "
             "as a prescribed shape psi(t), phi(t) or as torques u_psi, u_phi [N m]. Writes "
-            "DIR/trajectory.csv, DIR/path.png, DIR/coordinates.png and DIR/trajectory.gif."
+            "DIR/trajectory.csv, DIR/path.png, DIR/coordinates.png, DIR/trajectory.gif and "
+            "DIR/manifest.json (written last). Exit status 1 if the run stopped early."
         ),
     )
     p.add_argument("--model", choices=("nonholonomic", "extended"), default="nonholonomic")
@@ -108,7 +111,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--dt", type=float, default=0.01, help="CSV row spacing [s] (default 0.01)")
     p.add_argument("--frames", type=int, default=60, help="GIF frames (default 60)")
     p.add_argument("--boards", type=int, default=8, help="boards drawn along the path plot (default 8)")
-    p.add_argument("--out", required=True, type=Path, help="output directory")
+    add_output_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=run)
 
@@ -132,16 +135,12 @@ def write_csv(path: Path, traj) -> int:
 
 
 def run(args) -> int:
-    import diffrax
-    import jax.numpy as jnp
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    from .. import Snakeboard, simulate
+    from .. import Snakeboard
     from ..inputs import PrescribedShape, Torque
-    from ..plotting import animate_board, plot_coordinates, plot_path
 
     if args.frames < 1:
         raise ValueError(f"--frames must be at least 1, got {args.frames}")
@@ -154,6 +153,20 @@ def run(args) -> int:
     inputs = PrescribedShape(gait) if args.inputs == "shape" else Torque(gait)
     n = 5 if args.model == "nonholonomic" else 7
     long_run = len(ts) > PROGRESS_ROWS and not args.quiet
+    with OutputDir.open(args, "simulate") as out:
+        status = _write_outputs(args, out, board, inputs, ts, n, long_run)
+    return 0 if status == "success" else 1
+
+
+def _write_outputs(args, out, board, inputs, ts, n, long_run) -> str:
+    """Simulate, write the files into `out` and commit; returns the status name."""
+    import diffrax
+    import jax.numpy as jnp
+    import matplotlib.pyplot as plt
+
+    from .. import simulate
+    from ..plotting import animate_board, plot_coordinates, plot_path
+
     traj = simulate(
         board,
         jnp.zeros(n),
@@ -164,8 +177,6 @@ def run(args) -> int:
         inputs=inputs,
         progress_meter=diffrax.TqdmProgressMeter() if long_run else None,
     )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     rows = write_csv(out / "trajectory.csv", traj)
 
     title = f"{args.model} model, {args.inputs} inputs"
@@ -191,15 +202,21 @@ def run(args) -> int:
     if bar is not None:
         bar.close()
 
+    stopped = traj.status_name != "success"
+    out.commit(
+        status="stopped_early" if stopped else "success",
+        detail=f"{traj.status_name} at t = {float(traj.t_stop):.17g} s",
+        exit_code=1 if stopped else 0,
+    )
     q = np.asarray(traj.q_final)
     print(
         f"{traj.status_name} at t = {float(traj.t_stop):.3f} s: x = {q[0]:.4f} m, y = {q[1]:.4f} m, "
-        f"theta = {q[2]:.4f} rad; {rows} rows -> {out / 'trajectory.csv'}, path.png, coordinates.png, "
-        "trajectory.gif"
+        f"theta = {q[2]:.4f} rad; {rows} rows -> {out.dest / 'trajectory.csv'}, path.png, "
+        "coordinates.png, trajectory.gif, manifest.json"
     )
-    if traj.status_name != "success":
+    if stopped:
         print(
             f"jaxsnake: warning: the integration stopped early ({traj.status_name}); the outputs end there",
             file=sys.stderr,
         )
-    return 0
+    return traj.status_name

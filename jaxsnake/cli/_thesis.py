@@ -14,6 +14,7 @@ from tqdm.auto import tqdm
 
 from ..systems import PhysicalityWarning, SnakeboardParams
 from ..thesis import DEFAULT_INITIAL, DEFAULT_MOMENTA, reproduce_thesis, write_thesis_csv
+from ._output import OutputDir, add_output_arguments
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -22,7 +23,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="reproduce the thesis's Figures 2.2-2.17 and data",
         description=__doc__.splitlines()[0],
     )
-    parser.add_argument("--out", required=True, help="output directory (created if missing)")
+    add_output_arguments(parser, help="output directory (created if missing)")
     init = parser.add_argument_group("initial values at t = 0 (defaults: the reproduction's choice)")
     units = dict(x="m", y="m", theta="rad", psi="rad", phi="rad", lambda1="kg m", lambda2="kg m")
     units.update(thetadot="rad/s", phidot="rad/s")
@@ -55,21 +56,28 @@ def run(args) -> int:
     unphysical = any(issubclass(w.category, PhysicalityWarning) for w in caught)
     values = {k: getattr(args, k) for k in (*DEFAULT_INITIAL, *DEFAULT_MOMENTA)}
     stages = 3 + (0 if args.no_figures else 17)
-    with tqdm(total=stages, desc="jaxsnake thesis", disable=args.no_progress, leave=False) as bar:
-        bar.set_postfix_str("integrating")
-        repro = reproduce_thesis(
-            params, t1=args.t1, num_points=args.num_points, rtol=args.rtol, atol=args.atol, **values
-        )
-        bar.update(2)
-        csv_paths = write_thesis_csv(repro, args.out)
-        bar.update(1)
-        figures = []
-        if not args.no_figures:
-            from ..plotting import save_thesis_figures
+    with OutputDir.open(args, "thesis") as out:
+        with tqdm(total=stages, desc="jaxsnake thesis", disable=args.no_progress, leave=False) as bar:
+            bar.set_postfix_str("integrating")
+            repro = reproduce_thesis(
+                params, t1=args.t1, num_points=args.num_points, rtol=args.rtol, atol=args.atol, **values
+            )
+            bar.update(2)
+            csv_paths = [out.dest / p.name for p in write_thesis_csv(repro, out.staging)]
+            bar.update(1)
+            figures = []
+            if not args.no_figures:
+                from ..plotting import save_thesis_figures
 
-            bar.set_postfix_str("figures")
-            figures = save_thesis_figures(repro, args.out, progress=bar.update)
-    s = repro.summary()
+                bar.set_postfix_str("figures")
+                figures = save_thesis_figures(repro, out.staging, progress=bar.update)
+        s = repro.summary()
+        ok = s["status_lagrangian"] == s["status_hamiltonian"] == "success"
+        out.commit(
+            status="success" if ok else "stopped_early",
+            detail=f"lagrangian {s['status_lagrangian']}, hamiltonian {s['status_hamiltonian']}",
+            exit_code=0 if ok else 1,
+        )
     c = repro.momenta
     print(
         f"thesis example: m={args.m:g} r={args.r:g} J0={args.J0:g} J1={args.J1:g}"
@@ -101,4 +109,4 @@ def run(args) -> int:
     if unphysical:
         print("note: these parameters make L's kinetic energy indefinite (I <= J0): not a physical board")
     print(f"wrote {csv_paths[0]}, {csv_paths[1]}" + (f" and {len(figures)} figures" if figures else ""))
-    return 0 if s["status_lagrangian"] == s["status_hamiltonian"] == "success" else 1
+    return 0 if ok else 1
