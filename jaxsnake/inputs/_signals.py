@@ -7,6 +7,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._validation import as_real_array, check_finite, check_real
+
 
 class AbstractSignal(eqx.Module):
     """A smooth function of time s(t) with values of shape `(m,)`, one per input
@@ -39,19 +41,28 @@ class SinusoidalGait(AbstractSignal):
     of shape `(m,)`. Presets `drive` (ω_ψ = ω_φ: the board accelerates along its
     heading), `rotate` (ω_ψ = 2ω_φ: it turns nearly in place) and `park`
     (ω_ψ : ω_φ = 3 : 2: net sideways motion), tuned on the realistic board as
-    prescribed shapes (see each preset for the measured motion).
+    prescribed shapes (see each preset for the measured motion). A batch of gaits
+    (`simulate_batch`) has fields of shape `(B, m)`.
+
+    **Raises:** `ValueError` naming the field for a non-numeric, scalar, empty or
+    non-finite field, or fields of different shapes.
     """
 
-    amplitude: Float[Array, " m"] = eqx.field(converter=_as_vector)
-    omega: Float[Array, " m"] = eqx.field(converter=_as_vector)
-    phase: Float[Array, " m"] = eqx.field(converter=_as_vector)
+    amplitude: Float[Array, " m"] = eqx.field(converter=as_real_array)
+    omega: Float[Array, " m"] = eqx.field(converter=as_real_array)
+    phase: Float[Array, " m"] = eqx.field(converter=as_real_array)
 
     def __check_init__(self):
+        for name in ("amplitude", "omega", "phase"):
+            check_real(self, name, ndims=None)
         if not (self.amplitude.shape == self.omega.shape == self.phase.shape):
             raise ValueError(
                 "SinusoidalGait amplitude, omega and phase must have the same shape, got "
                 f"{self.amplitude.shape}, {self.omega.shape}, {self.phase.shape}"
             )
+        if self.amplitude.ndim == 0:
+            raise ValueError("SinusoidalGait fields must have shape (m,), one entry per input, got scalars")
+        check_finite(self, "amplitude", "omega", "phase")
 
     def __call__(self, t):
         return self.amplitude * jnp.sin(self.omega * t + self.phase)
@@ -107,19 +118,30 @@ class FourierGait(AbstractSignal):
 
         sᵢ(t) = Σ_{k=1..K} [C_ik cos(kωt) + S_ik sin(kωt)].
 
-    Fields `omega` (rad/s, scalar), `cos` and `sin` of shape `(m, K)`.
+    Fields `omega` (rad/s, scalar), `cos` and `sin` of shape `(m, K)`, K ≥ 1.
+
+    **Raises:** `ValueError` naming the field for a non-numeric or non-finite field, an
+    `omega` that is not a scalar, `cos`/`sin` not of one shape (m, K), or K = 0.
     """
 
-    omega: Float[Array, ""] = eqx.field(converter=_as_vector)
-    cos: Float[Array, "m K"] = eqx.field(converter=_as_vector)
-    sin: Float[Array, "m K"] = eqx.field(converter=_as_vector)
+    omega: Float[Array, ""] = eqx.field(converter=as_real_array)
+    cos: Float[Array, "m K"] = eqx.field(converter=as_real_array)
+    sin: Float[Array, "m K"] = eqx.field(converter=as_real_array)
 
     def __check_init__(self):
+        check_real(self, "omega", ndims=(0,))
+        check_real(self, "cos", ndims=None, nonempty=False)
+        check_real(self, "sin", ndims=None, nonempty=False)
         if self.cos.ndim != 2 or self.cos.shape != self.sin.shape:
             raise ValueError(
                 f"FourierGait cos and sin must both have shape (m, K), got {self.cos.shape} "
                 f"and {self.sin.shape}"
             )
+        if self.cos.shape[1] == 0:
+            raise ValueError("FourierGait needs at least one harmonic (K >= 1), got K = 0")
+        if self.cos.shape[0] == 0:
+            raise ValueError("FourierGait needs at least one input (m >= 1), got m = 0")
+        check_finite(self, "omega", "cos", "sin")
 
     def __call__(self, t):
         k = jnp.arange(1, self.cos.shape[-1] + 1)
@@ -131,9 +153,17 @@ class FourierGait(AbstractSignal):
 
 
 class ConstantSignal(AbstractSignal):
-    """s(t) = `value` (shape `(m,)`): a constant torque, or a shape held fixed."""
+    """s(t) = `value` (shape `(m,)`): a constant torque, or a shape held fixed.
 
-    value: Float[Array, " m"] = eqx.field(converter=_as_vector)
+    **Raises:** `ValueError` for a non-numeric, scalar, empty or non-finite `value`."""
+
+    value: Float[Array, " m"] = eqx.field(converter=as_real_array)
+
+    def __check_init__(self):
+        value = check_real(self, "value", ndims=None)
+        if value.ndim == 0:
+            raise ValueError("ConstantSignal.value must have shape (m,), one entry per input, got a scalar")
+        check_finite(self, "value")
 
     def __call__(self, t):
         return self.value + 0.0 * t

@@ -5,8 +5,8 @@ from typing import ClassVar
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._validation import as_real_array, check_real, check_same_shape
 from ._base import AbstractSystem
-from ._snakeboard import as_float
 from ._validate import check_positive
 
 
@@ -19,18 +19,24 @@ class RollingDisk(AbstractSystem):
 
     `m` [kg], `R` radius [m], `I` inertia about the axle, `J` about a vertical diameter
     [kg·m²]. Inputs: the steering torque u_φ and the roll torque u_θ (1.47).
+
+    **Raises:** `ValueError` naming the field for a value that is not a positive, finite
+    real scalar (or 1-D array of one length, for a batch).
     """
 
-    m: float = eqx.field(default=1.0, converter=as_float)
-    R: float = eqx.field(default=1.0, converter=as_float)
-    I: float = eqx.field(default=0.5, converter=as_float)  # noqa: E741
-    J: float = eqx.field(default=0.25, converter=as_float)
+    m: float = eqx.field(default=1.0, converter=as_real_array)
+    R: float = eqx.field(default=1.0, converter=as_real_array)
+    I: float = eqx.field(default=0.5, converter=as_real_array)  # noqa: E741
+    J: float = eqx.field(default=0.25, converter=as_real_array)
 
     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "phi")
     inputs: ClassVar[tuple[str, ...]] = ("phi", "theta")
     cyclic_coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
 
     def __check_init__(self):
+        for name in ("m", "R", "I", "J"):
+            check_real(self, name, ndims=(0, 1))
+        check_same_shape(self, "m", "R", "I", "J", scalars_allowed=True)
         check_positive(self, "m", "R", "I", "J")
 
     def lagrangian(self, q, qdot):

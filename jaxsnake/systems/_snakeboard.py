@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._validation import as_real_array, check_real, check_same_shape
 from ..mechanics import complete_state, mass_matrix, reciprocal_condition
 from ..mechanics import extended_lagrangian as extend
 from ..mechanics._checks import RCOND_SINGULAR, is_concrete
@@ -31,16 +32,24 @@ class SnakeboardParams(eqx.Module):
     kinetic energy is positive definite iff I > J₀; otherwise a `PhysicalityWarning`
     is issued (the values stay usable, as the thesis's own (2.25) needs).
 
-    **Raises:** `ValueError` naming the field for a non-positive or non-finite value.
+    Each field is a real scalar or, for a batch (`simulate_batch`), a 1-D array; the
+    arrays among them share one length.
+
+    **Raises:** `ValueError` naming the field for a missing (`None`, except `J`),
+    non-numeric, empty or more than 1-D value, arrays of different lengths, or a
+    non-positive or non-finite value.
     """
 
-    m: Float[Array, ""] = eqx.field(converter=as_float)
-    r: Float[Array, ""] = eqx.field(converter=as_float)
-    J0: Float[Array, ""] = eqx.field(converter=as_float)
-    J1: Float[Array, ""] = eqx.field(converter=as_float)
-    J: Float[Array, ""] | None = eqx.field(default=None, converter=as_float)
+    m: Float[Array, ""] = eqx.field(converter=as_real_array)
+    r: Float[Array, ""] = eqx.field(converter=as_real_array)
+    J0: Float[Array, ""] = eqx.field(converter=as_real_array)
+    J1: Float[Array, ""] = eqx.field(converter=as_real_array)
+    J: Float[Array, ""] | None = eqx.field(default=None, converter=as_real_array)
 
     def __check_init__(self):
+        for name in ("m", "r", "J0", "J1", "J"):
+            check_real(self, name, optional=name == "J", ndims=(0, 1))
+        check_same_shape(self, "m", "r", "J0", "J1", "J", scalars_allowed=True)
         check_positive(self, "m", "r", "J0", "J1", "J")
         if is_concrete(self.m, self.r, self.J0, self.J1, self.J):
             if np.any(np.asarray(self.inertia) <= np.asarray(self.J0)):
@@ -91,6 +100,13 @@ class Snakeboard(AbstractSystem):
     """
 
     params: SnakeboardParams = eqx.field(default_factory=SnakeboardParams.thesis)
+
+    def __check_init__(self):
+        if not isinstance(self.params, SnakeboardParams):
+            raise ValueError(
+                f"Snakeboard.params must be a SnakeboardParams, got {type(self.params).__name__}: "
+                f"{self.params!r:.60}"
+            )
 
     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta", "psi", "phi")
     inputs: ClassVar[tuple[str, ...]] = ("psi", "phi")
@@ -175,6 +191,9 @@ def initial_state_from_momenta(
     follow from (2.36)–(2.37). Defaults are the reproduction's: c's = 1, φ = 0.2 rad,
     everything else 0.
 
+    Differentiable in every argument (`jax.grad`, `jax.jacfwd`: the c's, θ, φ, θ̇, φ̇, the
+    cyclic coordinates and the `params` leaves); the checks below run on concrete values.
+
     **Raises:** `ValueError` where (2.31)–(2.35) are singular (sin 2φ = 0, the csc 2φ of
     (2.38)) or a value is not finite.
     """
@@ -203,9 +222,13 @@ def initial_state_from_momenta(
     qdot = jnp.zeros(7, f).at[2].set(thetadot).at[4].set(phidot)
     p = jnp.array([c1, c2, 0.0, c4, 0.0, c6, c7], dtype=f)
     qdot, p, rcond = _complete_extended_state(params, q, qdot, p)
-    if is_concrete(rcond) and not (float(rcond) > RCOND_SINGULAR and np.all(np.isfinite(qdot))):
+    # Checked where the values are concrete; under jax.grad/jacfwd in any argument the
+    # traced ones are skipped (rcond does not depend on the velocities or the c's).
+    finite = np.all(np.isfinite(np.asarray(qdot))) if is_concrete(qdot) else True
+    if is_concrete(rcond) and not (float(rcond) > RCOND_SINGULAR and finite):
+        shown = repr(float(q[4])) if is_concrete(q) else "phi"
         raise ValueError(
-            f"the momentum equations (2.31)–(2.35) are singular at phi = {float(q[4])!r} "
+            f"the momentum equations (2.31)–(2.35) are singular at phi = {shown} "
             "(sin 2φ = 0: the csc 2φ of (2.38)–(2.42)); no state has these momenta there"
         )
     return q, qdot, p
