@@ -176,7 +176,10 @@ class OutputDir:
                     what = f"holds the output of `jaxsnake {other.get('command')}`"
                 else:
                     shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
-                    what = f"is not empty and holds files this command did not write ({shown})"
+                    what = (
+                        f"is not empty and holds files that `jaxsnake {command}` did not write, "
+                        f"or that changed since ({shown})"
+                    )
                 raise UsageError(f"--out {dest} {what}; use --force to write there anyway, or another folder")
             if out.force:
                 out.previous = None  # --force: replace our names, leave every other file alone
