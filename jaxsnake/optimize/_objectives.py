@@ -5,6 +5,13 @@ linearly, `2.0 * ShapeEffort() - Displacement((1, 0))`, into a `WeightedSum`. Al
 read only the finite parts of a trajectory (`q_final`, `t_stop`, the rows flagged
 `valid`), so a trajectory that stops early (singular configuration, step limit) gives a
 finite loss with finite gradients; `EarlyStopPenalty` makes such a stop costly.
+
+NaN policy: the objectives are NaN-free by construction. A `Trajectory` holds NaN in its
+rows after a stop (so they cannot pass for data); every piece here reads them only through
+`where` masks (`_masked`, `trapezoid_weights`), so neither the loss nor its gradient sees a
+NaN, and the gradient agrees with finite differences (tests/test_bad_input.py). A
+hand-written objective must mask the same way; `optimize_gait` raises for a non-finite
+initial loss and stops with `stop_reason` "non_finite" at a later one.
 """
 
 import abc

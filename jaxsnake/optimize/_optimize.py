@@ -199,7 +199,11 @@ def optimize_gait(
         evals.append(count)
         if it == 0 and not math.isfinite(value):
             bar.close()
-            raise ValueError(f"the initial loss is not finite ({value})")
+            raise ValueError(
+                f"the initial loss is not finite ({value}); if the trajectory stops early, an "
+                "objective that reads its rows after the stop (Trajectory.valid False, NaN there) "
+                "must mask them, as the shipped objectives do"
+            )
         if not (math.isfinite(value) and math.isfinite(gnorm)):
             reason = "non_finite"
             break
