@@ -304,14 +304,20 @@ def test_initial_state_from_momenta_gradients(derivatives, name):
         pytest.param(dict(phi=float("nan")), r"initial value phi must be finite", id="phi_nan"),
         pytest.param(dict(c1=float("inf")), r"initial value c1 must be finite", id="c1_inf"),
         pytest.param(
+            dict(params="x"), r"params must be a SnakeboardParams or None, got str", id="params_str"
+        ),
+        pytest.param(
             dict(thetadot=float("nan")), r"initial value thetadot must be finite", id="thetadot_nan"
         ),
     ],
 )
 def test_initial_state_from_momenta_bad_values(values, match):
-    """Oracle: (2.31)–(2.35) are singular where sin 2φ = 0; values must be finite."""
+    """Oracle: (2.31)–(2.35) are singular where sin 2φ = 0; values must be finite; params
+    must be a `SnakeboardParams`."""
+    values = dict(values)
+    params = values.pop("params", js.SnakeboardParams(**THESIS))
     with pytest.raises(ValueError, match=match):
-        js.initial_state_from_momenta(js.SnakeboardParams(**THESIS), **values)
+        js.initial_state_from_momenta(params, **values)
 
 
 # --- 4. losses over a trajectory that stopped early --------------------------------------
@@ -738,10 +744,12 @@ def test_io_failure_while_writing_exits_3(previous_simulate, tmp_path, monkeypat
         pytest.param(ValueError("bad value"), 2, "jaxsnake: error: bad value", id="value_error_2"),
         pytest.param(PermissionError(errno.EACCES, "Permission denied", "/x/y"), 3, "jaxsnake: error: I/O failure /x/y: Permission denied", id="oserror_3"),
         pytest.param(KeyboardInterrupt(), 130, "jaxsnake: interrupted", id="interrupt_130"),
+        pytest.param(TypeError("a bug"), 70, "jaxsnake: internal error (a bug; please report it with the traceback above)", id="internal_error_70"),
     ],
 )  # fmt: skip
 def test_exit_code_table(monkeypatch, capsys, error, code, message):
-    """Oracle: the README's table: 2 bad usage, 3 I/O failure, 130 interrupted; one line."""
+    """Oracle: the README's table: 2 bad usage, 3 I/O failure, 70 internal error (with the
+    traceback), 130 interrupted; one line."""
     import jaxsnake.cli._bench as bench
 
     def fail(args):
@@ -750,7 +758,8 @@ def test_exit_code_table(monkeypatch, capsys, error, code, message):
     monkeypatch.setattr(bench, "run", fail)
     assert main(["bench", "--list"]) == code
     err = capsys.readouterr().err.strip()
-    assert err == message
+    assert err.splitlines()[-1] == message
+    assert len(err.splitlines()) == 1 or code == 70  # a bug also prints its traceback
 
 
 def test_sigint_leaves_the_previous_output(previous_simulate):

@@ -8,15 +8,18 @@ files, `manifest.json`). One exit-status table for every command:
     1    a run stopped early (singular configuration, step limit); its outputs are written
     2    bad usage: a bad option or value, or an `--out` that cannot be used
     3    an I/O failure while writing the outputs
+    70   an internal error (a bug in jaxsnake): the traceback is printed, nothing is written
     130  interrupted (SIGINT / Ctrl-C); the output folder is left as it was
 
-Every error is one line on stderr, `jaxsnake: error: ...`.
+Every error but an internal one is one line on stderr, `jaxsnake: error: ...`. (Python's
+own status for an uncaught exception is 1, which would read as "stopped early".)
 """
 
 import argparse
 import importlib
 import os
 import sys
+import traceback
 
 # Command modules, in the order `jaxsnake --help` lists them.
 COMMANDS = ("thesis", "simulate", "optimize", "bench")
@@ -25,6 +28,7 @@ EXIT_SUCCESS = 0
 EXIT_STOPPED_EARLY = 1
 EXIT_USAGE = 2
 EXIT_IO = 3
+EXIT_INTERNAL = 70  # EX_SOFTWARE of sysexits.h
 EXIT_INTERRUPTED = 130
 
 
@@ -71,6 +75,10 @@ def main(argv=None) -> int:
         reason = err.strerror or str(err) or type(err).__name__
         print(f"jaxsnake: error: I/O failure{name}: {reason}".splitlines()[0], file=sys.stderr)
         return EXIT_IO
+    except Exception:
+        traceback.print_exc()
+        print("jaxsnake: internal error (a bug; please report it with the traceback above)", file=sys.stderr)
+        return EXIT_INTERNAL
     except KeyboardInterrupt as err:
         print(_one_line("interrupted: ", err) if str(err) else "jaxsnake: interrupted", file=sys.stderr)
         if as_program:

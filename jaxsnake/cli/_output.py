@@ -18,7 +18,8 @@ The rules, in the order they apply:
    write are removed, so the folder never mixes two runs. Anything else (a file the
    manifest does not list, a listed file changed since, another command's outputs, no
    manifest) is refused unless `--force` (alias `--overwrite`) is given; with `--force` the
-   command's own file names are replaced and every other file is left alone.
+   command's own file names are replaced and every other file is left alone (outputs of an
+   earlier run of the same command that are still unchanged are removed as without it).
 3. **Staged, then swapped.** Files are written into a staging folder
    `DIR/.jaxsnake-partial-*` and only moved into place (`os.replace`, atomic per file) by
    `commit`, with SIGINT held back until the swap is done. The old `manifest.json` is
@@ -149,7 +150,7 @@ class OutputDir:
         self.argv = list(argv) if argv is not None else None
         self.force = force
         self.staging: Path | None = None
-        self.previous: dict | None = None  # the earlier run's manifest, when rewriting it
+        self.previous: dict | None = None  # the manifest of an earlier run of this command
         self.created: list[Path] = []  # folders this run made (removed again on failure)
         self.committed = False
 
@@ -181,8 +182,6 @@ class OutputDir:
                         f"or that changed since ({shown})"
                     )
                 raise UsageError(f"--out {dest} {what}; use --force to write there anyway, or another folder")
-            if out.force:
-                out.previous = None  # --force: replace our names, leave every other file alone
         try:
             missing = []
             p = dest
@@ -261,9 +260,15 @@ class OutputDir:
                 os.unlink(self.dest / MANIFEST)
             for name in names:
                 os.replace(self.staging / name, self.dest / name)
-            for name in stale:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(self.dest / name)
+            for name in stale:  # the earlier run's own files, only if still unchanged
+                path = self.dest / name
+                with contextlib.suppress(OSError):
+                    want = self.previous["files"][name]
+                    if path.is_file() and file_digest(path) == {
+                        "size": want.get("size"),
+                        "sha256": want.get("sha256"),
+                    }:
+                        os.unlink(path)
             os.replace(staged_manifest, self.dest / MANIFEST)
             self.committed = True
             shutil.rmtree(self.staging, ignore_errors=True)

@@ -195,9 +195,11 @@ def initial_state_from_momenta(
     cyclic coordinates and the `params` leaves); the checks below run on concrete values.
 
     **Raises:** `ValueError` where (2.31)–(2.35) are singular (sin 2φ = 0, the csc 2φ of
-    (2.38)) or a value is not finite.
+    (2.38)), a value is not finite, or `params` is not a `SnakeboardParams`.
     """
     params = SnakeboardParams.thesis() if params is None else params
+    if not isinstance(params, SnakeboardParams):
+        raise ValueError(f"params must be a SnakeboardParams or None, got {type(params).__name__}")
     values = dict(
         c1=c1,
         c2=c2,
