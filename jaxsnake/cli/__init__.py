@@ -21,6 +21,8 @@ import os
 import sys
 import traceback
 
+from ._output import check_folder as check_folder
+
 # Command modules, in the order `jaxsnake --help` lists them.
 COMMANDS = ("thesis", "simulate", "optimize", "bench")
 
