@@ -768,7 +768,7 @@ def test_sigint_leaves_the_previous_output(previous_simulate):
     before = snapshot(previous_simulate)
     env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     cmd = [sys.executable, "-m", "jaxsnake.cli", "simulate", "--out", str(previous_simulate), *FAST]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not any(p.name.startswith(output.STAGING_PREFIX) for p in previous_simulate.iterdir()):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
