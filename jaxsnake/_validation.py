@@ -13,12 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .mechanics._checks import is_concrete as is_concrete
+
 REAL_KINDS = "iuf"  # numpy dtype kinds accepted as real numbers (bool, complex, str are not)
-
-
-def is_concrete(*xs) -> bool:
-    """True when none of `xs` is a tracer, so Python-side checks can run."""
-    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(xs))
 
 
 def as_real_array(x):
