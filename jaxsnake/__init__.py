@@ -18,7 +18,7 @@ import jax as _jax
 if _os.environ.get("JAXSNAKE_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
-__version__ = "0.1.0"
+from ._version import __version__ as __version__
 
 # isort: off
 from . import mechanics as mechanics

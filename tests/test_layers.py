@@ -19,6 +19,8 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "jaxsnake"
 
 LAYER = {
+    "_files": 0,  # atomic file writes: standard library only
+    "_version": 0,
     "mechanics": 0,
     "inputs": 1,
     "systems": 2,

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..mechanics import as_float
+from ..mechanics import as_float, check_finite_fields, check_real
 
 
 class AbstractSignal(eqx.Module):
@@ -36,7 +36,11 @@ class SinusoidalGait(AbstractSignal):
 
     Fields `amplitude` (rad, or N·m as a torque), `omega` (rad/s), `phase` (rad), each
     of shape `(m,)`. The snakeboard's presets live beside it: `jaxsnake.drive_gait`,
-    `rotate_gait`, `park_gait`.
+    `rotate_gait`, `park_gait`. A batch of gaits
+    (`simulate_batch`) has fields of shape `(B, m)`.
+
+    **Raises:** `ValueError` naming the field for a non-numeric, scalar, empty or
+    non-finite field, or fields of different shapes.
     """
 
     amplitude: Float[Array, " m"] = eqx.field(converter=as_float)
@@ -44,11 +48,16 @@ class SinusoidalGait(AbstractSignal):
     phase: Float[Array, " m"] = eqx.field(converter=as_float)
 
     def __check_init__(self):
+        for name in ("amplitude", "omega", "phase"):
+            check_real(self, name, ndims=None)
         if not (self.amplitude.shape == self.omega.shape == self.phase.shape):
             raise ValueError(
                 "SinusoidalGait amplitude, omega and phase must have the same shape, got "
                 f"{self.amplitude.shape}, {self.omega.shape}, {self.phase.shape}"
             )
+        if self.amplitude.ndim == 0:
+            raise ValueError("SinusoidalGait fields must have shape (m,), one entry per input, got scalars")
+        check_finite_fields(self, "amplitude", "omega", "phase")
 
     def __call__(self, t):
         return self.amplitude * jnp.sin(self.omega * t + self.phase)
@@ -79,7 +88,10 @@ class FourierGait(AbstractSignal):
 
         sᵢ(t) = Σ_{k=1..K} [C_ik cos(kωt) + S_ik sin(kωt)].
 
-    Fields `omega` (rad/s, scalar), `cos` and `sin` of shape `(m, K)`.
+    Fields `omega` (rad/s, scalar), `cos` and `sin` of shape `(m, K)`, K ≥ 1.
+
+    **Raises:** `ValueError` naming the field for a non-numeric or non-finite field, an
+    `omega` that is not a scalar, `cos`/`sin` not of one shape (m, K), or K = 0.
     """
 
     omega: Float[Array, ""] = eqx.field(converter=as_float)
@@ -87,11 +99,19 @@ class FourierGait(AbstractSignal):
     sin: Float[Array, "m K"] = eqx.field(converter=as_float)
 
     def __check_init__(self):
+        check_real(self, "omega", ndims=(0,))
+        check_real(self, "cos", ndims=None, nonempty=False)
+        check_real(self, "sin", ndims=None, nonempty=False)
         if self.cos.ndim != 2 or self.cos.shape != self.sin.shape:
             raise ValueError(
                 f"FourierGait cos and sin must both have shape (m, K), got {self.cos.shape} "
                 f"and {self.sin.shape}"
             )
+        if self.cos.shape[1] == 0:
+            raise ValueError("FourierGait needs at least one harmonic (K >= 1), got K = 0")
+        if self.cos.shape[0] == 0:
+            raise ValueError("FourierGait needs at least one input (m >= 1), got m = 0")
+        check_finite_fields(self, "omega", "cos", "sin")
 
     def __call__(self, t):
         k = jnp.arange(1, self.cos.shape[-1] + 1)
@@ -103,9 +123,17 @@ class FourierGait(AbstractSignal):
 
 
 class ConstantSignal(AbstractSignal):
-    """s(t) = `value` (shape `(m,)`): a constant torque, or a shape held fixed."""
+    """s(t) = `value` (shape `(m,)`): a constant torque, or a shape held fixed.
+
+    **Raises:** `ValueError` for a non-numeric, scalar, empty or non-finite `value`."""
 
     value: Float[Array, " m"] = eqx.field(converter=as_float)
+
+    def __check_init__(self):
+        value = check_real(self, "value", ndims=None)
+        if value.ndim == 0:
+            raise ValueError("ConstantSignal.value must have shape (m,), one entry per input, got a scalar")
+        check_finite_fields(self, "value")
 
     def __call__(self, t):
         return self.value + 0.0 * t

@@ -11,7 +11,10 @@ Nothing here knows of snakeboards, integration or plotting.
 
 from ._checks import RCOND_SINGULAR as RCOND_SINGULAR
 from ._checks import as_float as as_float
+from ._checks import check_finite_fields as check_finite_fields
+from ._checks import check_real as check_real
 from ._checks import check_regular as check_regular
+from ._checks import check_same_shape as check_same_shape
 from ._checks import is_concrete as is_concrete
 from ._checks import reciprocal_condition as reciprocal_condition
 from ._constrained import constraint_drift as constraint_drift

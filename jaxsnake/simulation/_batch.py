@@ -41,8 +41,8 @@ from ._problem import (
     SimulationProblem,
     as_system_or_raise,
     check_arguments,
-    check_finite,
     check_initial_state,
+    check_state_finite,
     control_argument,
     initial_state,
 )
@@ -123,7 +123,7 @@ def _prepare(args: dict, names: tuple[str, ...], options: SimulationOptions) -> 
     argument checks on element 0 and on every element's values, the compiled initial
     state vmapped over the batch, and its checks naming the first bad element."""
     for n in ("q0", "qdot0", "p0"):
-        check_finite(args[n], n, batched=n in names)
+        check_state_finite(args[n], n, batched=n in names)
     first = {n: (_element(args[n]) if n in names else args[n]) for n in BATCHABLE}
     check_arguments(first["system"], first["q0"], first["qdot0"], first["p0"], first["control"], options)
     axes = tuple(0 if n in names else None for n in ("system", "control", "q0", "qdot0", "p0"))

@@ -68,13 +68,15 @@ class InitialState(eqx.Module):
 
 
 def _vector_length(x, name: str, lengths: tuple[int, ...]):
+    if not hasattr(x, "shape") or np.dtype(x.dtype).kind != "f":
+        raise ValueError(f"{name} must be a vector of real numbers, got {x!r:.60}")
     if x.ndim != 1 or x.shape[0] not in lengths:
         raise ValueError(
             f"{name} must be a vector of length {' or '.join(map(str, lengths))}, got shape {x.shape}"
         )
 
 
-def check_finite(x, name: str, batched: bool = False):
+def check_state_finite(x, name: str, batched: bool = False):
     """`ValueError` if the concrete array `x` holds NaN or inf (naming the first bad batch
     element of a batched `x`)."""
     if x is None or not mechanics.is_concrete(x):
@@ -107,7 +109,7 @@ def check_arguments(system, q0, qdot0, p0, control, options: SimulationOptions):
     for name, x in (("q0", q0), ("qdot0", qdot0), ("p0", p0)):
         if x is not None:
             _vector_length(x, name, (N,) if name == "p0" else lengths)
-            check_finite(x, name)
+            check_state_finite(x, name)
     m = len(system.actuated)
     t0 = options.t0
     if isinstance(control, PrescribedShape):

@@ -5,7 +5,7 @@ from typing import ClassVar
 import equinox as eqx
 import jax.numpy as jnp
 
-from ..mechanics import as_float
+from ..mechanics import as_float, check_real, check_same_shape
 from ._base import AbstractSystem
 from ._validate import check_positive
 
@@ -19,6 +19,9 @@ class RollingDisk(AbstractSystem):
 
     `m` [kg], `R` radius [m], `I` inertia about the axle, `J` about a vertical diameter
     [kg·m²]. Inputs: the steering torque u_φ and the roll torque u_θ (1.47).
+
+    **Raises:** `ValueError` naming the field for a value that is not a positive, finite
+    real scalar (or 1-D array of one length, for a batch).
     """
 
     m: float = eqx.field(default=1.0, converter=as_float)
@@ -31,6 +34,9 @@ class RollingDisk(AbstractSystem):
     cyclic_coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
 
     def __check_init__(self):
+        for name in ("m", "R", "I", "J"):
+            check_real(self, name, ndims=(0, 1))
+        check_same_shape(self, "m", "R", "I", "J", scalars_allowed=True)
         check_positive(self, "m", "R", "I", "J")
 
     def lagrangian(self, q, qdot):
