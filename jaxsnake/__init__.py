@@ -3,6 +3,10 @@
 Importing jaxsnake switches JAX to float64 (`jax_enable_x64`), which diffrax needs at
 tolerances below about 1e-7. To stay in float32, set the environment variable
 `JAXSNAKE_FLOAT32=1` before the import (and loosen `rtol`/`atol` to about 1e-6).
+
+A plain import writes nothing to disk. `jaxsnake.enable_compilation_cache()` switches on
+JAX's persistent compilation cache in a per-user directory (the CLI and the notebooks call
+it); `JAXSNAKE_CACHE_DIR=PATH` switches it on at import, `JAXSNAKE_CACHE_DIR=off` never.
 """
 
 import os as _os
@@ -61,3 +65,13 @@ from .optimize import OptimizationResult as OptimizationResult
 from .optimize import load_result as load_result
 from .optimize import optimize_gait as optimize_gait
 from .optimize import optimize_gait_constrained as optimize_gait_constrained
+
+# isort: split
+
+# --- the persistent compilation cache (issue 9) ---
+from ._cache import _enable_from_env
+from ._cache import default_cache_dir as default_cache_dir
+from ._cache import enable_compilation_cache as enable_compilation_cache
+
+# JAXSNAKE_CACHE_DIR=PATH: the persistent compilation cache on from the start.
+_enable_from_env()

@@ -29,9 +29,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _enable_cache() -> None:
+    """Every command reuses compiled solves across runs (`JAXSNAKE_CACHE_DIR=off`: never)."""
+    from .._cache import enable_compilation_cache
+
+    enable_compilation_cache()
+
+
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
+        _enable_cache()
         return int(args.run(args) or 0)
     except (UsageError, ValueError) as err:
         print(f"jaxsnake: error: {err}".splitlines()[0], file=sys.stderr)

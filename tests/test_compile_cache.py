@@ -1,0 +1,193 @@
+"""The persistent compilation cache (`jaxsnake.enable_compilation_cache`, `JAXSNAKE_CACHE_DIR`).
+
+Each run is a fresh subprocess (JAX decides once per process whether it uses a cache) on a
+tiny problem: the Heisenberg system, extended model, Tsit5 at 1e-8 on [0, 1].
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jaxsnake
+from jaxsnake import _cache
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Integrates a tiny problem and saves its outputs (bit patterns) to argv[1].
+RUN = textwrap.dedent(
+    """
+    import sys
+    import jax.numpy as jnp
+    import numpy as np
+    import jaxsnake as js
+
+    if len(sys.argv) > 2:
+        print("ENABLED", js.enable_compilation_cache(sys.argv[2]))
+    traj = js.simulate(js.Heisenberg(), jnp.array([0.1, 0.2, 0.0]), jnp.array([0.3, -0.2, 0.0]),
+                       t1=1.0, rtol=1e-8, atol=1e-8)
+    np.savez(sys.argv[1], q=np.asarray(traj.q), qdot=np.asarray(traj.qdot), p=np.asarray(traj.p),
+             t_stop=np.asarray(traj.t_stop), num_steps=np.asarray(traj.num_steps))
+    """
+)
+
+
+def _env(tmp_path, cache=None, **extra):
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAXSNAKE_CACHE"))
+    }
+    env.update(
+        PYTHONPATH=str(ROOT) + os.pathsep + env.get("PYTHONPATH", ""),
+        HOME=str(tmp_path / "home"),
+        XDG_CACHE_HOME=str(tmp_path / "xdg"),
+        JAX_PLATFORMS="cpu",
+        # small test programs compile fast: cache every entry
+        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+        **extra,
+    )
+    if cache is not None:
+        env["JAXSNAKE_CACHE_DIR"] = str(cache)
+    return env
+
+
+def _run(tmp_path, out, *args, **env):
+    proc = subprocess.run(
+        [sys.executable, "-c", RUN, str(out), *map(str, args)],
+        env=_env(tmp_path, **env),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def _entries(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.glob("*-cache")} if folder.is_dir() else {}
+
+
+def _load(path):
+    with np.load(path) as f:
+        return {k: f[k] for k in f.files}
+
+
+def _assert_bitwise_equal(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        assert a[k].tobytes() == b[k].tobytes(), k
+
+
+def _files_under(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.is_file()] if folder.exists() else []
+
+
+@pytest.fixture(scope="module")
+def uncached(tmp_path_factory):
+    """The oracle run: `JAXSNAKE_CACHE_DIR=off`, which also overrides an explicit
+    `enable_compilation_cache(path)` in the program."""
+    tmp_path = tmp_path_factory.mktemp("uncached")
+    explicit = tmp_path / "explicit"
+    proc = _run(tmp_path, tmp_path / "off.npz", explicit, cache="off")
+    assert "ENABLED None" in proc.stdout
+    assert not explicit.exists()
+    return _load(tmp_path / "off.npz")
+
+
+def test_cached_results_equal_uncached_bit_for_bit_and_survive_corrupt_entries(tmp_path, uncached):
+    """Oracle: the uncached run. `JAXSNAKE_CACHE_DIR=PATH` switches the cache on at import:
+    the cold run writes entries there (and nowhere else), the warm run reads them (and
+    writes none), and a run on corrupted entries still succeeds; all give bit-identical
+    outputs."""
+    cache = tmp_path / "cache"
+    _run(tmp_path, tmp_path / "cold.npz", cache=cache)
+    written = _entries(cache)
+    assert written, "the cold run wrote no cache entries"
+    assert _files_under(tmp_path / "xdg") == [] and _files_under(tmp_path / "home") == []
+    _run(tmp_path, tmp_path / "warm.npz", cache=cache)
+    assert _entries(cache).keys() == written.keys()
+    # corrupt every entry: garbage in some, truncated others
+    for i, name in enumerate(sorted(written)):
+        data = written[name]
+        (cache / name).write_bytes(os.urandom(len(data)) if i % 2 else data[: len(data) // 2])
+    proc = _run(tmp_path, tmp_path / "corrupt.npz", cache=cache)
+    assert "Error reading persistent compilation cache entry" in proc.stderr
+    for name in ("cold", "warm", "corrupt"):
+        _assert_bitwise_equal(uncached, _load(tmp_path / f"{name}.npz"))
+
+
+def test_plain_import_writes_nothing(tmp_path):
+    """Oracle: no file appears under HOME, XDG_CACHE_HOME or the working directory, and
+    JAX's cache directory stays unset, after an import and an integration."""
+    work = tmp_path / "work"
+    work.mkdir()
+    code = "import jax, jaxsnake, jax.numpy as jnp; " + (
+        "jaxsnake.simulate(jaxsnake.Heisenberg(), jnp.array([0.1, 0.2, 0.0]), jnp.array([0.3, -0.2, 0.0]), "
+        "t1=0.5, rtol=1e-6, atol=1e-6); print(jax.config.jax_compilation_cache_dir)"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env=_env(tmp_path),
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "None"
+    assert _files_under(tmp_path / "home") == [] and _files_under(tmp_path / "xdg") == []
+    assert _files_under(work) == []
+
+
+@pytest.mark.parametrize("value, created", [(None, True), ("off", False)])
+def test_cli_switches_the_default_cache_on_unless_off(tmp_path, value, created):
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxsnake", "bench", "--list"],
+        env=_env(tmp_path, cache=value),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "xdg" / "jaxsnake" / "jax").is_dir() == created
+
+
+def test_unusable_cache_dir_warns_once_and_runs_uncached(tmp_path, uncached):
+    """Oracle: the uncached run's outputs, bit for bit; one warning line on stderr, no
+    traceback. (A path that is itself a file: `test_enable_in_process_...`.)"""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    proc = _run(tmp_path, tmp_path / "bad.npz", cache=blocker / "cache")
+    warnings = [line for line in proc.stderr.splitlines() if "jaxsnake: warning" in line]
+    assert len(warnings) == 1 and "compilation cache off" in warnings[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    _assert_bitwise_equal(uncached, _load(tmp_path / "bad.npz"))
+
+
+def test_enable_in_process_rejects_bad_paths_without_touching_jax(tmp_path, monkeypatch, capfd):
+    """In this process only the calls that leave the cache off (the test session stays
+    uncached)."""
+    import jax
+
+    before = jax.config.jax_compilation_cache_dir
+    blocker = tmp_path / "f"
+    blocker.write_text("x")
+    for bad in (blocker, blocker / "below"):
+        assert jaxsnake.enable_compilation_cache(bad) is None
+        assert capfd.readouterr().err.count("jaxsnake: warning") == 1
+    monkeypatch.setenv("JAXSNAKE_CACHE_DIR", "OFF")
+    assert jaxsnake.enable_compilation_cache(tmp_path / "ok") is None
+    assert not (tmp_path / "ok").exists()
+    assert jax.config.jax_compilation_cache_dir == before
+
+
+def test_default_cache_dir_follows_xdg(monkeypatch, tmp_path):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert _cache.default_cache_dir() == tmp_path / "jaxsnake" / "jax"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "h"))
+    assert _cache.default_cache_dir() == tmp_path / "h" / ".cache" / "jaxsnake" / "jax"
