@@ -1,0 +1,349 @@
+"""Benchmark: compile time (first-call time in a fresh process), cold and with the
+persistent compilation cache warm, next to a bare `diffrax.diffeqsolve` (issue 9 §1).
+
+Each case runs in its own fresh process (nothing compiled in memory), twice: first with
+an empty persistent compilation cache (cold: compiles and writes the cache), then in a
+second process with that cache warm. A case's figure is the time of its first call (its
+trace, lowering, compilation and run; imports not included), or for a whole command the
+wall time of the process. The reference of every cold figure is the same measurement of a
+bare `diffrax.diffeqsolve` (Dopri8, PID at rtol = atol = 1e-8, y' = tanh(A y) + sin(t) b
+with a dense 14 × 14 A, 101 outputs) taken in the same run; for the commands, a process
+that imports JAX and diffrax and makes that solve. The reference of every warm figure is
+the case's own cold figure (ratio = cold / warm).
+
+Cases: `simulate` of the thesis problem (2.25) in the Lagrangian and Hamiltonian
+formulations (Dopri8, 1e-8, t ∈ [0, 10], 101 outputs); `simulate` of the nonholonomic
+board under `PrescribedShape(SinusoidalGait.drive())` (defaults, t ∈ [0, 4π]);
+`simulate_batch` of 64 thesis initial conditions on 2 devices with the batch benchmark's
+settings (`bench_batch.py`); one reverse-mode gradient of the drive task
+(`optimize._tasks.task_problem()`, x(4π) by `jax.value_and_grad`); and the commands
+`jaxsnake thesis --no-figures` and `jaxsnake simulate --preset drive`.
+
+    python benchmarks/bench_compile.py            # all cases (several minutes on 2 cores)
+    python benchmarks/bench_compile.py --quick    # the bare solve and simulate (Lagrangian)
+    python benchmarks/bench_compile.py --json     # rows for `jaxsnake bench`
+"""
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+# case name -> (description, kind): "call" cases run in `_child`, "command" cases are
+# timed as whole processes.
+CASES = {
+    "bare": ("bare diffrax.diffeqsolve (Dopri8, PID, 14-dim dense, 101 outputs)", "call"),
+    "lagrangian": ("simulate, thesis problem, Lagrangian (Dopri8, 1e-8)", "call"),
+    "hamiltonian": ("simulate, thesis problem, Hamiltonian (Dopri8, 1e-8)", "call"),
+    "drive": ("simulate, nonholonomic, PrescribedShape(drive)", "call"),
+    "batch": ("simulate_batch, 64 thesis conditions, 2 devices", "call"),
+    "gradient": ("value_and_grad of the drive task x(4pi)", "call"),
+    "bare_process": ("process: import jax, diffrax + the bare solve", "command"),
+    "thesis_command": ("jaxsnake thesis --no-figures", "command"),
+    "simulate_command": ("jaxsnake simulate --preset drive", "command"),
+}
+QUICK = ("bare", "lagrangian")
+COMMAND_REFERENCE = "bare_process"
+
+
+# --- the cases, run inside a fresh child process ---
+
+
+def _bare():
+    import diffrax
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    jax.config.update("jax_enable_x64", True)
+    rng = np.random.default_rng(0)
+    A = jnp.asarray(rng.normal(size=(14, 14)) / np.sqrt(14))
+    b = jnp.asarray(rng.normal(size=14))
+
+    @jax.jit
+    def solve(y0):
+        term = diffrax.ODETerm(lambda t, y, args: jnp.tanh(args[0] @ y) + jnp.sin(t) * args[1])
+        sol = diffrax.diffeqsolve(
+            term,
+            diffrax.Dopri8(),
+            0.0,
+            10.0,
+            0.01,
+            y0,
+            args=(A, b),
+            saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, 10.0, 101)),
+            stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-8),
+        )
+        return sol.ys
+
+    y0 = jnp.asarray(rng.normal(size=14))
+    return lambda: solve(y0)
+
+
+def _thesis_state():
+    import warnings
+
+    import jaxsnake as js
+
+    warnings.simplefilter("ignore", js.PhysicalityWarning)
+    params = js.SnakeboardParams.thesis()
+    q0, qdot0, p0 = js.initial_state_from_momenta(params, phi=0.2)
+    return js, params, q0, qdot0, p0
+
+
+def _lagrangian():
+    import diffrax
+
+    js, params, q0, qdot0, _ = _thesis_state()
+    return lambda: js.simulate(params, q0, qdot0, t1=10.0, solver=diffrax.Dopri8(), rtol=1e-8, atol=1e-8).q
+
+
+def _hamiltonian():
+    import diffrax
+
+    js, params, q0, _, p0 = _thesis_state()
+    return lambda: (
+        js.simulate(
+            params,
+            q0,
+            p0=p0,
+            t1=10.0,
+            formulation="hamiltonian",
+            solver=diffrax.Dopri8(),
+            rtol=1e-8,
+            atol=1e-8,
+        ).q
+    )
+
+
+def _drive():
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxsnake as js
+
+    board = js.Snakeboard(js.SnakeboardParams.realistic())
+    inputs = js.PrescribedShape(js.SinusoidalGait.drive())
+    return lambda: (
+        js.simulate(board, jnp.zeros(5), jnp.zeros(5), t1=4 * np.pi, model="nonholonomic", inputs=inputs).q
+    )
+
+
+def _batch():
+    import diffrax
+    import jax
+    import jax.numpy as jnp
+
+    sys.path.insert(0, str(HERE))
+    import bench_batch
+
+    import jaxsnake as js
+
+    params, q0, qdot0 = bench_batch.initial_conditions(64)
+    kw = dict(
+        t1=bench_batch.T1,
+        ts=jnp.linspace(0.0, bench_batch.T1, bench_batch.NUM_OUT),
+        rtol=bench_batch.TOL,
+        atol=bench_batch.TOL,
+        max_steps=bench_batch.MAX_STEPS,
+        linear_solver="schur",
+        solver=js.UnrolledRungeKutta(diffrax.Dopri8()),
+    )
+    assert len(jax.devices()) == 2, jax.devices()
+    return lambda: (
+        js.simulate_batch(
+            params, q0, qdot0, chunk_size=64, lanes=32, cost_hint="speed", progress=False, **kw
+        ).q
+    )
+
+
+def _gradient():
+    import jax
+    import jax.numpy as jnp
+
+    from jaxsnake.optimize import _tasks as tasks
+
+    problem = tasks.task_problem()
+
+    def x_final(a):
+        return problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+
+    grad = jax.jit(jax.value_and_grad(x_final))
+    a = jnp.array([1.2, 0.6, 0.3])
+    return lambda: grad(a)
+
+
+def _child(case: str) -> None:
+    """Set up `case`, then time its first and second calls; prints one JSON line."""
+    import jax
+
+    setup = dict(
+        bare=_bare,
+        lagrangian=_lagrangian,
+        hamiltonian=_hamiltonian,
+        drive=_drive,
+        batch=_batch,
+        gradient=_gradient,
+    )[case]
+    call = setup()
+    t = time.perf_counter()
+    jax.block_until_ready(call())
+    first = time.perf_counter() - t
+    t = time.perf_counter()
+    jax.block_until_ready(call())
+    second = time.perf_counter() - t
+    print(json.dumps(dict(first=first, second=second)))
+
+
+# --- the parent: one fresh process per case and cache state ---
+
+
+def _env(cache: Path | None) -> dict:
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAXSNAKE_CACHE"))
+    }
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    env["JAX_PLATFORMS"] = "cpu"
+    env["MPLBACKEND"] = "Agg"
+    env["JAXSNAKE_CACHE_DIR"] = "off" if cache is None else str(cache)
+    return env
+
+
+# The bare solve as a whole process: JAX's own cache, set as jaxsnake sets it.
+_BARE_PROCESS = (
+    "import sys, jax; sys.path.insert(0, {here!r}); import bench_compile as b; "
+    "d = {cache!r}; "
+    "d and jax.config.update('jax_compilation_cache_dir', d); "
+    "d and jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.1); "
+    "jax.block_until_ready(b._bare()())"
+)
+
+
+def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> float:
+    """Seconds of the case in a fresh process (its first call, or the whole process)."""
+    env = _env(cache)
+    kind = CASES[case][1]
+    if kind == "call":
+        if case == "bare" and cache is not None:
+            # diffrax alone does not know JAXSNAKE_CACHE_DIR: the child sets JAX's cache
+            cmd = [sys.executable, "-c", _child_with_cache(cache)]
+        else:
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case]
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{case}: {proc.stderr.strip().splitlines()[-1:]}")
+        return json.loads(proc.stdout.strip().splitlines()[-1])["first"]
+    jaxsnake = [sys.executable, "-m", "jaxsnake"]
+    if case == "bare_process":
+        cmd = [sys.executable, "-c", _BARE_PROCESS.format(here=str(HERE), cache=str(cache or ""))]
+    elif case == "thesis_command":
+        cmd = jaxsnake + ["thesis", "--no-figures", "--no-progress", "--out", str(out)]
+    else:
+        cmd = jaxsnake + ["simulate", "--preset", "drive", "--quiet", "--out", str(out)]
+    t = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise RuntimeError(f"{case}: exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}")
+    return wall
+
+
+def _child_with_cache(cache: Path) -> str:
+    return (
+        "import sys, jax; "
+        f"jax.config.update('jax_compilation_cache_dir', {str(cache)!r}); "
+        "jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.1); "
+        f"sys.argv = ['bench_compile', '--child', 'bare']; sys.path.insert(0, {str(HERE)!r}); "
+        "import bench_compile; bench_compile.main()"
+    )
+
+
+def run(quick: bool = False, timeout: float = 1800.0, cases=None) -> list[dict]:
+    cases = list(cases or (QUICK if quick else CASES))
+    if "bare" not in cases:
+        cases.insert(0, "bare")
+    if any(CASES[c][1] == "command" for c in cases) and COMMAND_REFERENCE not in cases:
+        cases.insert(1, COMMAND_REFERENCE)
+    cold, warm = {}, {}
+    scratch = Path(tempfile.mkdtemp(prefix="bench-compile-"))
+    try:
+        for case in cases:
+            cache = scratch / f"cache-{case}"  # one cache per case: nothing shared between cases
+            cold[case] = _measure(case, cache, scratch / f"out-{case}-cold", timeout)
+            warm[case] = _measure(case, cache, scratch / f"out-{case}-warm", timeout)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+    rows = []
+    for case in cases:
+        name, kind = CASES[case]
+        ref_case = "bare" if kind == "call" else COMMAND_REFERENCE
+        ref_name = "bare diffrax, first call" if kind == "call" else "bare diffrax, whole process"
+        if case not in ("bare", COMMAND_REFERENCE):
+            rows.append(
+                dict(figure=f"{name}: cold", value=cold[case], unit="s", reference=cold[ref_case],
+                     reference_name=ref_name + " (cold)", better="lower")
+            )  # fmt: skip
+        rows.append(
+            dict(figure=f"{name}: cache warm", value=warm[case], unit="s", reference=cold[case],
+                 reference_name="the same, cold", better="lower")
+        )  # fmt: skip
+    info = dict(
+        machine=f"{platform.machine()}, {os.cpu_count()} cores, CPU",
+        cold_s={c: round(cold[c], 3) for c in cases},
+        warm_s={c: round(warm[c], 3) for c in cases},
+        # the issue's convention: multiples of the bare solve (targets: simulate <= 2x,
+        # batch and gradient <= 4x) and warm as a fraction of cold (targets 25%, 40%)
+        cold_over_bare={
+            c: round(cold[c] / cold["bare" if CASES[c][1] == "call" else COMMAND_REFERENCE], 2) for c in cases
+        },
+        warm_over_cold={c: round(warm[c] / cold[c], 3) for c in cases},
+    )
+    for row in rows:
+        row["benchmark"] = "compile"
+    rows.append(dict(benchmark="compile", figure="info", info=info))
+    return rows
+
+
+def _table(rows) -> str:
+    info = rows[-1]["info"]
+    lines = [f"{'case':58s} {'cold s':>8s} {'x bare':>7s} {'warm s':>8s} {'warm/cold':>9s}"]
+    for case, cold in info["cold_s"].items():
+        lines.append(
+            f"{CASES[case][0][:58]:58s} {cold:8.2f} {info['cold_over_bare'][case]:6.2f}x "
+            f"{info['warm_s'][case]:8.2f} {100 * info['warm_over_cold'][case]:8.0f}%"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="only the bare solve and simulate (Lagrangian)")
+    parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
+    parser.add_argument("--cases", nargs="*", choices=list(CASES), help="run these cases only")
+    parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per process")
+    parser.add_argument("--child", choices=list(CASES), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        _child(args.child)
+        return
+    rows = run(quick=args.quick, timeout=args.timeout, cases=args.cases)
+    if args.json:
+        print(_table(rows), file=sys.stderr)
+        print(json.dumps(rows))
+    else:
+        print(_table(rows))
+
+
+if __name__ == "__main__":
+    main()
