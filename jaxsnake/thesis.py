@@ -62,6 +62,7 @@ class ThesisReproduction(eqx.Module):
         - `status_lagrangian`, `status_hamiltonian`, `t_stop_lagrangian`, `t_stop_hamiltonian`.
         """
         lag, ham = self.lagrangian, self.hamiltonian
+        (E_lag, G_lag, cyc_lag), (E_ham, G_ham, cyc_ham) = _diagnostics(lag, ham)
         valid = np.asarray(lag.valid) & np.asarray(ham.valid)
         diff = np.abs(np.asarray(lag.q) - np.asarray(ham.q))[valid]
         c = np.array([self.momenta[k] for k in ("c1", "c2", "c4", "c6", "c7")], dtype=float)
@@ -70,14 +71,14 @@ class ThesisReproduction(eqx.Module):
             values = np.asarray(values)[np.asarray(valid)]
             return float(np.max(np.abs(values - values[0]))) if values.size else float("nan")
 
-        G = [np.asarray(t.constraint_values())[valid] for t in (lag, ham)]
-        cyc = [np.asarray(t.cyclic_momenta())[valid] for t in (lag, ham)]
+        G = [np.asarray(g)[valid] for g in (G_lag, G_ham)]
+        cyc = [np.asarray(p)[valid] for p in (cyc_lag, cyc_ham)]
         target = c[3:]
         return dict(
             max_difference=float(diff.max()) if diff.size else float("nan"),
-            energy_lagrangian=float(np.asarray(lag.energy())[0]),
-            energy_drift_lagrangian=drift(lag.energy()),
-            energy_drift_hamiltonian=drift(ham.energy()),
+            energy_lagrangian=float(np.asarray(E_lag)[0]),
+            energy_drift_lagrangian=drift(E_lag),
+            energy_drift_hamiltonian=drift(E_ham),
             momentum_drift=float(max(np.max(np.abs(p - c)) for p in cyc)),
             G1=float(G[0][0, 0]),
             G2=float(G[0][0, 1]),
@@ -88,6 +89,13 @@ class ThesisReproduction(eqx.Module):
             t_stop_hamiltonian=float(ham.t_stop),
             num_points=int(np.asarray(lag.ts).shape[0]),
         )
+
+
+@eqx.filter_jit
+def _diagnostics(*trajectories):
+    """(energy, constraint values, cyclic momenta) of each trajectory, in one compiled
+    function (eagerly, their autodiff compiles some fifty one-operation kernels)."""
+    return [(t.energy(), t.constraint_values(), t.cyclic_momenta()) for t in trajectories]
 
 
 def reproduce_thesis(
