@@ -39,7 +39,8 @@ def _enable_cache() -> None:
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        _enable_cache()
+        if argv is None:  # a real command line; `main([...])` from Python leaves JAX's config alone
+            _enable_cache()
         return int(args.run(args) or 0)
     except (UsageError, ValueError) as err:
         print(f"jaxsnake: error: {err}".splitlines()[0], file=sys.stderr)
