@@ -70,8 +70,9 @@ def _writable_dir(path: Path) -> str | None:
 
 def enable_compilation_cache(path=None) -> Path | None:
     """Switch on JAX's persistent compilation cache in `path` (default: `$JAXSNAKE_CACHE_DIR`
-    if set, else `default_cache_dir()`), so that later processes load the compiled solves
-    instead of compiling them again.
+    if set, else a cache directory already set through JAX (`JAX_COMPILATION_CACHE_DIR`),
+    else `default_cache_dir()`), so that later processes load the compiled solves instead
+    of compiling them again.
 
     Call it early (before the first integration: JAX decides once per process whether it
     uses a cache; jaxsnake resets that decision here, so a call after some compilations
@@ -84,6 +85,11 @@ def enable_compilation_cache(path=None) -> Path | None:
     global _enabled_path
     if cache_disabled_by_env():
         return None
+    if path is None and not os.environ.get(ENV_VAR):
+        import jax
+
+        if jax.config.jax_compilation_cache_dir:  # set up through JAX itself: keep it
+            return Path(jax.config.jax_compilation_cache_dir)
     if path is None:
         path = os.environ.get(ENV_VAR) or default_cache_dir()
     path = Path(path).expanduser().resolve()
