@@ -191,3 +191,12 @@ def test_default_cache_dir_follows_xdg(monkeypatch, tmp_path):
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "h"))
     assert _cache.default_cache_dir() == tmp_path / "h" / ".cache" / "jaxsnake" / "jax"
+
+
+def test_a_cache_set_through_jax_is_kept(tmp_path):
+    code = "import jaxsnake; print(jaxsnake.enable_compilation_cache())"
+    env = _env(tmp_path, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jax-own"))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(tmp_path / "jax-own")
+    assert _files_under(tmp_path / "xdg") == []
