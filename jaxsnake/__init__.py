@@ -9,6 +9,10 @@ autodiff) → `inputs` (controls and gaits) and `systems` (L, constraint one-for
 presets) → `simulation` (the checked problem, diffrax, batches) → `optimize` and
 `analysis` → `plotting`, `thesis`, `cli`. The public API is re-exported below, grouped by
 concept.
+
+A plain import writes nothing to disk. `jaxsnake.enable_compilation_cache()` switches on
+JAX's persistent compilation cache in a per-user directory (the CLI and the notebooks call
+it); `JAXSNAKE_CACHE_DIR=PATH` switches it on at import, `JAXSNAKE_CACHE_DIR=off` never.
 """
 
 import os as _os
@@ -30,41 +34,8 @@ from . import optimize as optimize
 
 # isort: on
 
+# isort: split
 # --- systems ---
-# --- analysis ---
-from .analysis import accessibility_rank as accessibility_rank
-from .analysis import kinematic_fields as kinematic_fields
-from .analysis import rank_by_depth as rank_by_depth
-
-# --- inputs: controls and gaits ---
-from .inputs import AbstractInput as AbstractInput
-from .inputs import AbstractSignal as AbstractSignal
-from .inputs import AbstractTorque as AbstractTorque
-from .inputs import ConstantSignal as ConstantSignal
-from .inputs import FeedbackTorque as FeedbackTorque
-from .inputs import FourierGait as FourierGait
-from .inputs import PrescribedShape as PrescribedShape
-from .inputs import SinusoidalGait as SinusoidalGait
-from .inputs import Torque as Torque
-from .inputs import signal_derivatives as signal_derivatives
-
-# --- optimisation ---
-from .optimize import Box as Box
-from .optimize import GaitProblem as GaitProblem
-from .optimize import History as History
-from .optimize import OptimizationResult as OptimizationResult
-from .optimize import load_result as load_result
-from .optimize import optimize_gait as optimize_gait
-from .optimize import optimize_gait_constrained as optimize_gait_constrained
-
-# --- simulation ---
-from .simulation import STATUS_NAMES as STATUS_NAMES
-from .simulation import SimulationOptions as SimulationOptions
-from .simulation import SimulationProblem as SimulationProblem
-from .simulation import Trajectory as Trajectory
-from .simulation import UnrolledRungeKutta as UnrolledRungeKutta
-from .simulation import simulate as simulate
-from .simulation import simulate_batch as simulate_batch
 from .systems import AbstractSystem as AbstractSystem
 from .systems import ChaplyginSleigh as ChaplyginSleigh
 from .systems import Heisenberg as Heisenberg
@@ -79,7 +50,55 @@ from .systems import park_gait as park_gait
 from .systems import project_velocities as project_velocities
 from .systems import rotate_gait as rotate_gait
 
+# isort: split
+# --- inputs: controls and gaits ---
+from .inputs import AbstractInput as AbstractInput
+from .inputs import AbstractSignal as AbstractSignal
+from .inputs import AbstractTorque as AbstractTorque
+from .inputs import ConstantSignal as ConstantSignal
+from .inputs import FeedbackTorque as FeedbackTorque
+from .inputs import FourierGait as FourierGait
+from .inputs import PrescribedShape as PrescribedShape
+from .inputs import SinusoidalGait as SinusoidalGait
+from .inputs import Torque as Torque
+from .inputs import signal_derivatives as signal_derivatives
+
+# isort: split
+# --- simulation ---
+from .simulation import STATUS_NAMES as STATUS_NAMES
+from .simulation import SimulationOptions as SimulationOptions
+from .simulation import SimulationProblem as SimulationProblem
+from .simulation import Trajectory as Trajectory
+from .simulation import UnrolledRungeKutta as UnrolledRungeKutta
+from .simulation import simulate as simulate
+from .simulation import simulate_batch as simulate_batch
+
+# isort: split
+# --- optimisation ---
+from .optimize import Box as Box
+from .optimize import GaitProblem as GaitProblem
+from .optimize import History as History
+from .optimize import OptimizationResult as OptimizationResult
+from .optimize import load_result as load_result
+from .optimize import optimize_gait as optimize_gait
+from .optimize import optimize_gait_constrained as optimize_gait_constrained
+
+# isort: split
+# --- analysis ---
+from .analysis import accessibility_rank as accessibility_rank
+from .analysis import kinematic_fields as kinematic_fields
+from .analysis import rank_by_depth as rank_by_depth
+
+# isort: split
+# --- the persistent compilation cache ---
+from . import _cache as _cache
+from ._cache import default_cache_dir as default_cache_dir
+from ._cache import enable_compilation_cache as enable_compilation_cache
+
 # The former module `jaxsnake.controllability` (now part of `jaxsnake.analysis`).
 controllability = analysis
+
+# JAXSNAKE_CACHE_DIR=PATH: the persistent compilation cache on from the start.
+_cache.enable_from_env()
 
 # --- plotting: `jaxsnake.plotting` (matplotlib; imported on use, nothing depends on it) ---

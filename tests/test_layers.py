@@ -21,6 +21,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1] / "jaxsnake"
 LAYER = {
     "_files": 0,  # atomic file writes: standard library only
     "_version": 0,
+    "_cache": 0,  # JAX's persistent compilation cache: jax only
     "mechanics": 0,
     "inputs": 1,
     "systems": 2,

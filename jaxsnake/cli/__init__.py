@@ -57,6 +57,13 @@ def _one_line(prefix: str, err: BaseException) -> str:
     return f"jaxsnake: {prefix}{first}"
 
 
+def _enable_cache() -> None:
+    """Every command reuses compiled solves across runs (`JAXSNAKE_CACHE_DIR=off`: never)."""
+    from .._cache import enable_compilation_cache
+
+    enable_compilation_cache()
+
+
 def main(argv=None) -> int:
     """Run one command; returns its exit status (the table above).
 
@@ -68,6 +75,8 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         args.argv = ["jaxsnake", *argv]
+        if as_program:  # a real command line; `main([...])` from Python leaves JAX's config alone
+            _enable_cache()
         return int(args.run(args) or 0)
     except (UsageError, ValueError) as err:
         print(_one_line("error: ", err), file=sys.stderr)
