@@ -15,7 +15,7 @@ from PIL import Image  # noqa: E402
 
 from jaxsnake.plotting import animate_board  # noqa: E402
 from jaxsnake.plotting._animation import _setup, render_frames  # noqa: E402
-from jaxsnake.plotting._board import _board_length, _valid_q, draw_board  # noqa: E402
+from jaxsnake.plotting._board import board_length, draw_board, valid_coordinates  # noqa: E402
 
 
 def _trajectory(n=401, stop=None):
@@ -31,8 +31,8 @@ def _old_animate_board(traj, path, *, frames=60, fps=20, dpi=80, r=None, title=N
     """The writer before issue 9, verbatim: a full redraw of the figure for every frame."""
     import matplotlib.pyplot as plt
 
-    r = _board_length(traj, r)
-    q = _valid_q(traj)
+    r = board_length(traj, r)
+    q = valid_coordinates(traj)
     ts = np.asarray(traj.ts)[: len(q)]
     idx = np.unique(np.linspace(0, len(q) - 1, min(frames, len(q))).round().astype(int))
     fig, ax = plt.subplots(figsize=(5, 4.4))

@@ -87,6 +87,7 @@ class SimulationOptions(eqx.Module):
     linear_solver: str = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     stop_at_singularity: bool = eqx.field(static=True)
+    times_checked: bool = eqx.field(static=True)  # t0, t1, ts were concrete and checked
 
     def __init__(
         self,
@@ -145,3 +146,4 @@ class SimulationOptions(eqx.Module):
         self.linear_solver = linear_solver
         self.max_steps = int(max_steps)
         self.stop_at_singularity = bool(stop_at_singularity)
+        self.times_checked = is_concrete(self.t0, self.t1, self.ts) and (dt0 is None or is_concrete(dt0))

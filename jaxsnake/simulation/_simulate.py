@@ -1,5 +1,6 @@
 """`simulate`: one trajectory of a `SimulationProblem`, integrated by `diffeqsolve`."""
 
+import contextlib
 import inspect
 
 import diffrax
@@ -57,6 +58,29 @@ def simulate(
     return integrate(problem)
 
 
+@contextlib.contextmanager
+def _runtime_checks_off(off: bool):
+    """Trace with equinox's run-time checks off (`EQX_ON_ERROR=off`) when `off`.
+
+    `diffeqsolve` checks the sign of dt0 and the order and range of the output times
+    again inside the compiled solve, by host callbacks, and an executable with host
+    callbacks is never written to JAX's persistent compilation cache. Where
+    `SimulationOptions` has made those checks on concrete values (`times_checked`; dt0 is
+    positive by construction), they are redundant, and leaving them out makes the solve
+    cacheable. equinox reads the mode from a module global at trace time (its private
+    `equinox._errors.EQX_ON_ERROR`); without it the checks stay."""
+    import equinox._errors as errors
+
+    if not off or not hasattr(errors, "EQX_ON_ERROR"):
+        yield
+        return
+    saved, errors.EQX_ON_ERROR = errors.EQX_ON_ERROR, "off"
+    try:
+        yield
+    finally:
+        errors.EQX_ON_ERROR = saved
+
+
 @eqx.filter_jit
 def integrate(problem: SimulationProblem) -> Trajectory:
     """The `Trajectory` of a checked problem, by `diffrax.diffeqsolve` with
@@ -70,22 +94,23 @@ def integrate(problem: SimulationProblem) -> Trajectory:
         else None
     )
     dt0 = initial_step(dynamics, o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(dynamics),
-        o.solver,
-        o.t0,
-        o.t1,
-        dt0,
-        problem.y0,
-        args=args,
-        saveat=diffrax.SaveAt(ts=o.ts, t1=True),
-        stepsize_controller=o.stepsize_controller,
-        adjoint=o.adjoint,
-        event=event,
-        max_steps=o.max_steps,
-        throw=False,
-        progress_meter=o.progress_meter,
-    )
+    with _runtime_checks_off(o.times_checked):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(dynamics),
+            o.solver,
+            o.t0,
+            o.t1,
+            dt0,
+            problem.y0,
+            args=args,
+            saveat=diffrax.SaveAt(ts=o.ts, t1=True),
+            stepsize_controller=o.stepsize_controller,
+            adjoint=o.adjoint,
+            event=event,
+            max_steps=o.max_steps,
+            throw=False,
+            progress_meter=o.progress_meter,
+        )
     return assemble_trajectory(problem, sol.ts, sol.ys, end_code(sol.result), sol.stats["num_accepted_steps"])
 
 
