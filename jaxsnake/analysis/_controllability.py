@@ -39,7 +39,7 @@ def accessibility_vectors(
 ) -> tuple[list[str], Float[Array, "K n"]]:
     """The kinematic fields and their left-normed brackets up to `depth`, evaluated at q.
 
-    Brackets [f, g](q) = Dg f − Df g are formed by forward-mode autodiff (`jax.jvp`), see
+    Brackets `[f, g](q) = Dg f − Df g` are formed by forward-mode autodiff (`jax.jvp`), see
     `jaxsnake.mechanics.lie_bracket`, as listed by `bracket_fields`.
 
     **Arguments:** `system`; `q` of shape (n,) [SI units]; `depth` ≥ 1; `fields` to use
@@ -99,5 +99,5 @@ def rank_by_depth(
 
 
 def bracket_at(f: VectorField, g: VectorField, q: Float[Array, " n"]) -> Float[Array, " n"]:
-    """[f, g](q) = Dg(q) f(q) − Df(q) g(q) (a convenience for checks and notebooks)."""
+    """`[f, g](q) = Dg(q) f(q) − Df(q) g(q)` (a convenience for checks and notebooks)."""
     return jax.jit(lie_bracket(f, g))(as_float(q))

@@ -13,7 +13,7 @@ VectorField = Callable[[Float[Array, " n"]], Float[Array, " n"]]
 
 
 def lie_bracket(f: VectorField, g: VectorField) -> VectorField:
-    """[f, g](x) = Dg(x) f(x) − Df(x) g(x), each Jacobian–vector product by `jax.jvp`."""
+    """`[f, g](x) = Dg(x) f(x) − Df(x) g(x)`, each Jacobian–vector product by `jax.jvp`."""
 
     def bracket(x):
         _, dg_f = jax.jvp(g, (x,), (f(x),))

@@ -95,7 +95,7 @@ def schur_solve(
     f: Float[Array, " n"],
     b: Float[Array, " k"],
 ) -> tuple[Float[Array, " n"], Float[Array, " k"], Float[Array, ""]]:
-    """Solve [[M, C], [A, 0]] [x; μ] = [f; b] by the Schur complement S = A M⁻¹ C:
+    """Solve `[[M, C], [A, 0]] [x; μ] = [f; b]` by the Schur complement S = A M⁻¹ C:
 
         S μ = A M⁻¹ f − b,   x = M⁻¹ (f − C μ),   det K = det M · det(−S).
 

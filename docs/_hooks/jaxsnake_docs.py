@@ -1,0 +1,93 @@
+"""MkDocs hooks for jaxsnake's site; everything generated comes from the package itself.
+
+- Examples: every `notebooks/*.ipynb` becomes a page `examples/NAME.ipynb` (rendered by
+  mkdocs-jupyter from its stored cells, never executed) and an entry of the "Examples"
+  section of the nav, in name order, so a new notebook needs no edit here.
+- `<!-- jaxsnake:top-level -->` (api/index.md): the names `jaxsnake/__init__.py`
+  re-exports, each linked to its entry on its layer's page, taken from the package.
+- `<!-- jaxsnake:cli -->` (cli.md): `jaxsnake --help` and `jaxsnake COMMAND --help` for
+  each command of `jaxsnake.cli.COMMANDS`, from the argparse parsers.
+"""
+
+import io
+import os
+import types
+from contextlib import redirect_stdout
+from pathlib import Path
+
+from mkdocs.structure.files import File
+
+ROOT = Path(__file__).resolve().parents[2]
+NOTEBOOKS = ROOT / "notebooks"
+
+# The layers whose pages document the re-exports, in the order `jaxsnake/__init__.py`
+# and the API pages list them.
+LAYERS = ("mechanics", "systems", "inputs", "simulation", "optimize", "analysis")
+
+
+def _notebooks():
+    return sorted(NOTEBOOKS.glob("*.ipynb"))
+
+
+def _title(path: Path) -> str:
+    return path.stem.split("_", 1)[-1].replace("_", " ").capitalize()
+
+
+def on_config(config, **kwargs):
+    for entry in config["nav"]:
+        if isinstance(entry, dict) and "Examples" in entry:
+            entry["Examples"] = [{_title(p): f"examples/{p.name}"} for p in _notebooks()]
+    return config
+
+
+def on_files(files, config, **kwargs):
+    for path in _notebooks():
+        files.append(
+            File.generated(config, f"examples/{path.name}", abs_src_path=str(path))
+        )
+    return files
+
+
+def top_level_table() -> str:
+    """A table of `jaxsnake`'s public names: the layer each comes from and a link to it."""
+    import jaxsnake
+
+    rows = []
+    for name in sorted(n for n in vars(jaxsnake) if not n.startswith("_")):
+        obj = getattr(jaxsnake, name)
+        if isinstance(obj, types.ModuleType):
+            page = obj.__name__.split(".")[1]
+            page = page if page in LAYERS else "front-ends"
+            rows.append(f"| `jaxsnake.{name}` | module | [`{obj.__name__}`]({page}.md) |")
+            continue
+        layer = next(
+            (layer for layer in LAYERS if getattr(getattr(jaxsnake, layer), name, None) is obj), None
+        )
+        if layer is None:
+            raise ValueError(f"jaxsnake.{name} is re-exported from no layer: document it on a layer's page")
+        rows.append(f"| `jaxsnake.{name}` | {layer} | [`jaxsnake.{layer}.{name}`][jaxsnake.{layer}.{name}] |")
+    return "| name | layer | documented at |\n|---|---|---|\n" + "\n".join(rows)
+
+
+def cli_help() -> str:
+    """`--help` of the `jaxsnake` command and of each of its commands, as Markdown."""
+    from jaxsnake import cli
+
+    os.environ.setdefault("COLUMNS", "100")
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    parts = [f"### `jaxsnake`\n\n```text\n{parser.format_help()}```\n"]
+    for name in cli.COMMANDS:
+        buf = io.StringIO()
+        with redirect_stdout(buf):
+            sub.choices[name].print_help()
+        parts.append(f"### `jaxsnake {name}`\n\n```text\n{buf.getvalue()}```\n")
+    return "\n".join(parts)
+
+
+def on_page_markdown(markdown, page, config, files, **kwargs):
+    if "<!-- jaxsnake:top-level -->" in markdown:
+        markdown = markdown.replace("<!-- jaxsnake:top-level -->", top_level_table())
+    if "<!-- jaxsnake:cli -->" in markdown:
+        markdown = markdown.replace("<!-- jaxsnake:cli -->", cli_help())
+    return markdown
