@@ -42,9 +42,7 @@ def on_config(config, **kwargs):
 
 def on_files(files, config, **kwargs):
     for path in _notebooks():
-        files.append(
-            File.generated(config, f"examples/{path.name}", abs_src_path=str(path))
-        )
+        files.append(File.generated(config, f"examples/{path.name}", abs_src_path=str(path)))
     return files
 
 
