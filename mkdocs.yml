@@ -49,6 +49,7 @@ plugins:
             heading_level: 2
             show_source: false
             summary: true
+            show_if_no_docstring: true
 
 nav:
   - Home: index.md

@@ -1,8 +1,9 @@
 """MkDocs hooks for jaxsnake's site; everything generated comes from the package itself.
 
-- Examples: every `notebooks/*.ipynb` becomes a page `examples/NAME.ipynb` (rendered by
-  mkdocs-jupyter from its stored cells, never executed) and an entry of the "Examples"
-  section of the nav, in name order, so a new notebook needs no edit here.
+- Examples: `docs/examples` is a link to `notebooks/`, so every notebook is a page
+  `examples/NAME.ipynb` (rendered by mkdocs-jupyter from its stored cells, never
+  executed); this adds each to the "Examples" section of the nav, in name order, so a
+  new notebook needs no edit here.
 - `<!-- jaxsnake:top-level -->` (api/index.md): the names `jaxsnake/__init__.py`
   re-exports, each linked to its entry on its layer's page, taken from the package.
 - `<!-- jaxsnake:cli -->` (cli.md): `jaxsnake --help` and `jaxsnake COMMAND --help` for
@@ -14,8 +15,6 @@ import os
 import types
 from contextlib import redirect_stdout
 from pathlib import Path
-
-from mkdocs.structure.files import File
 
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = ROOT / "notebooks"
@@ -38,12 +37,6 @@ def on_config(config, **kwargs):
         if isinstance(entry, dict) and "Examples" in entry:
             entry["Examples"] = [{_title(p): f"examples/{p.name}"} for p in _notebooks()]
     return config
-
-
-def on_files(files, config, **kwargs):
-    for path in _notebooks():
-        files.append(File.generated(config, f"examples/{path.name}", abs_src_path=str(path)))
-    return files
 
 
 def top_level_table() -> str:

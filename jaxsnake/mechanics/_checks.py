@@ -5,8 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# Reciprocal condition number below which a matrix is treated as singular.
 RCOND_SINGULAR = 1e-12
+"""The reciprocal condition number σ_min/σ_max below which a matrix is treated as singular
+(`check_regular`)."""
 
 
 def as_float(x):

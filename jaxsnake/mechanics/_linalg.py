@@ -25,6 +25,7 @@ partial pivoting, the default) and "schur" (`schur_solve`, faster in batches).""
 
 
 def check_linear_solver(name: str) -> str:
+    """`name` if it is one of `LINEAR_SOLVERS`. **Raises:** `ValueError` otherwise."""
     if name not in LINEAR_SOLVERS:
         raise ValueError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {name!r}")
     return name

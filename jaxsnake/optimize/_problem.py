@@ -108,7 +108,23 @@ class GaitProblem(eqx.Module):
         return PrescribedShape(gait) if self.control == "shape" else Torque(gait)
 
     def simulate(self, gait: AbstractSignal, **overrides) -> Trajectory:
-        """The trajectory driven by `gait`; `overrides` (e.g. `system=`, `q0=`) replace fields."""
+        """The trajectory driven by `gait`; `overrides` (e.g. `system=`, `q0=`) replace fields.
+
+        **Example:** the rolling disk (m = R = 1, I = ½) pushed from rest by a roll torque
+        τ rolls along x with (I + mR²)θ̈ = τ, so x(1) = τ/3 and dx(1)/dτ = 1/3; forward
+        mode gives both:
+
+        ```pycon
+        >>> import jax, jax.numpy as jnp, jaxsnake as js
+        >>> problem = js.GaitProblem(js.RollingDisk(), jnp.zeros(4), jnp.zeros(4), t1=1.0,
+        ...                          ts=jnp.array([0.0, 1.0]), control="torque", mode="forward")
+        >>> def x_final(tau):  # torques (u_φ, u_θ) on the actuated (φ, θ)
+        ...     return problem.simulate(js.ConstantSignal(jnp.array([0.0, tau]))).q[-1, 0]
+        >>> [round(float(v), 6) for v in jax.jvp(x_final, (0.3,), (1.0,))]
+        [0.1, 0.333333]
+
+        ```
+        """
         system = overrides.pop("system", self.system)
         q0 = overrides.pop("q0", self.q0)
         qdot0 = overrides.pop("qdot0", self.qdot0)

@@ -111,6 +111,7 @@ def thesis_figure_names() -> list[str]:
 
 
 COMPARISON_FIGURE = "thesis_comparison.png"
+"""The file name of the figure that overlays both formulations with their difference."""
 
 
 def save_thesis_figures(repro, out_dir, *, dpi: int = 100, progress=None) -> list[Path]:

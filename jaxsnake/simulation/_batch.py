@@ -299,6 +299,19 @@ def simulate_batch(
     with different leading sizes or without a batch axis, an empty batch, a non-positive
     `chunk_size` or `lanes`, a `cost_hint` of the wrong shape, and everything `simulate`
     raises, through the same checks (`_problem`), naming the first bad element.
+
+    **Example:** two Chaplygin sleighs sliding straight ahead at 1 and 2 m/s (θ̇ = 0, so
+    they keep their speed: x(t) = v t):
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> qdot0 = jnp.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])        # (B, n) = (2, 3)
+    >>> traj = js.simulate_batch(js.ChaplyginSleigh(), jnp.zeros((2, 3)), qdot0, t1=1.0,
+    ...                          ts=jnp.array([0.0, 1.0]), model="nonholonomic", progress=False)
+    >>> traj.q.shape, traj.q[:, -1, 0].round(9).tolist()              # (B, T, n); x(1)
+    ((2, 2, 3), [1.0, 2.0])
+
+    ```
     """
     control = control_argument(control, inputs)
     if "progress_meter" in options:

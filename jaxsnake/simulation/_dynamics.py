@@ -14,7 +14,10 @@ from ..inputs import AbstractTorque, PrescribedShape, signal_derivatives
 from ..systems import AbstractSystem, coordinate_index, input_matrix, num_constraints, num_coordinates
 
 MODELS = ("extended", "nonholonomic")
+"""The values of `model=`: the thesis's L₁ (2.7)–(2.8), or Lagrange–d'Alembert (1.47)."""
 FORMULATIONS = ("lagrangian", "hamiltonian")
+"""The values of `formulation=`: Euler–Lagrange (2.10) on (q, q̇), or Hamilton (2.29) on
+(q, p), the latter for the extended model only."""
 
 
 def model_lagrangian(system: AbstractSystem, model: str):
@@ -27,6 +30,7 @@ def model_lagrangian(system: AbstractSystem, model: str):
 
 
 def model_dimension(system: AbstractSystem, model: str) -> int:
+    """N, the length of q in `model`: n + k for "extended" (the λ's, (2.9)), else n."""
     n = num_coordinates(system)
     return n + num_constraints(system) if model == "extended" else n
 

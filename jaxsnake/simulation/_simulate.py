@@ -51,6 +51,19 @@ def simulate(
     **Raises:** `ValueError` for a state of the wrong length or with NaN/inf, an
     unsupported combination, an inconsistent nonholonomic initial velocity, a singular
     initial configuration, and every bad option `SimulationOptions` names.
+
+    **Example:** a Chaplygin sleigh (m = 1 kg, I = 0.2 kg·m², a = 0.5 m) set turning at
+    θ̇ = 1 rad/s about its knife edge (ẏ = a θ̇, the edge at rest). Its energy
+    E = ½(m(ẋ² + ẏ²) + Iθ̇²) = 0.225 J is conserved:
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> traj = js.simulate(js.ChaplyginSleigh(), jnp.zeros(3), jnp.array([0.0, 0.5, 1.0]),
+    ...                    t1=1.0, ts=jnp.array([0.0, 1.0]), model="nonholonomic")
+    >>> traj.status_name, traj.energy().round(9).tolist()
+    ('success', [0.225, 0.225])
+
+    ```
     """
     control = control_argument(control, inputs)
     problem = make_problem(system, q0, qdot0, p0, control, options=SimulationOptions(**options))

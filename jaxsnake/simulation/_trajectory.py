@@ -62,6 +62,8 @@ class Trajectory(eqx.Module):
 
     @property
     def coordinate_names(self) -> tuple[str, ...]:
+        """The names of the columns of `q`: the system's coordinates, then for "extended"
+        the multipliers `lambda1`, `lambda2`, … (2.9)."""
         names = tuple(self.system.coordinates)
         if self.model == "extended":
             names = names + multiplier_names(self.system)
@@ -98,6 +100,7 @@ class Trajectory(eqx.Module):
 
     @property
     def cyclic_names(self) -> tuple[str, ...]:
+        """The cyclic coordinates (the system's, then for "extended" the multipliers)."""
         names = tuple(self.system.cyclic_coordinates)
         if self.model == "extended":
             names = names + multiplier_names(self.system)

@@ -37,6 +37,28 @@ class AbstractSystem(eqx.Module):
       the Gram ratio det(WWᵀ)/Π‖ωᵃ‖² (1 without constraints).
 
     A system knows nothing of integration.
+
+    **Example:** a knife edge, q = (x, y, θ), that cannot slide sideways
+    (−sin θ ẋ + cos θ ẏ = 0); its two kinematic fields and their bracket span all three
+    directions (accessibility rank 2 at depth 1, 3 at depth 2):
+
+    ```pycon
+    >>> from typing import ClassVar
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> class KnifeEdge(js.AbstractSystem):
+    ...     m: float = 2.0
+    ...     I: float = 0.5
+    ...     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
+    ...     actuated: ClassVar[tuple[str, ...]] = ("theta",)
+    ...     cyclic_coordinates: ClassVar[tuple[str, ...]] = ("x", "y")
+    ...     def lagrangian(self, q, qdot):
+    ...         return 0.5 * self.m * (qdot[0] ** 2 + qdot[1] ** 2) + 0.5 * self.I * qdot[2] ** 2
+    ...     def constraint_forms(self, q):
+    ...         return jnp.stack([-jnp.sin(q[2]), jnp.cos(q[2]), jnp.zeros_like(q[2])])[None, :]
+    >>> js.rank_by_depth(KnifeEdge(), jnp.zeros(3), 2)
+    (2, 3)
+
+    ```
     """
 
     coordinates: eqx.AbstractClassVar[tuple[str, ...]]
@@ -122,10 +144,12 @@ def as_system(system) -> AbstractSystem:
 
 
 def num_coordinates(system: AbstractSystem) -> int:
+    """n, the number of coordinates q (`len(system.coordinates)`)."""
     return len(system.coordinates)
 
 
 def num_constraints(system: AbstractSystem) -> int:
+    """k, the number of constraint one-forms (rows of `constraint_forms`), from its shape."""
     n = num_coordinates(system)
     shape = jax.eval_shape(system.constraint_forms, jnp.zeros(n))
     return shape.shape[0]
@@ -155,6 +179,7 @@ def input_matrix(system: AbstractSystem, n: int | None = None) -> np.ndarray:
 
 
 def multiplier_names(system: AbstractSystem) -> tuple[str, ...]:
+    """The names of the multipliers of the extended model: `lambda1` … `lambdak` (2.9)."""
     return tuple(f"lambda{i + 1}" for i in range(num_constraints(system)))
 
 

@@ -21,6 +21,19 @@ class ChaplyginSleigh(AbstractSystem):
     v̇ = a ω², ω̇ = −m a v ω / (I + m a²) (REFERENCE, "Chaplygin sleigh"); the energy
     ½(m v² + (I + m a²) ω²) is conserved, v tends to √(2E/m) and ω to 0. A torque acts on
     θ (`actuated`).
+
+    **Example:** at θ = 0 the constraint reads ẏ − a θ̇ = 0, so turning at θ̇ = 1 rad/s
+    about the knife edge needs ẏ = a = 0.5 m/s (the initial velocity of `simulate`'s
+    example):
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> sleigh = js.ChaplyginSleigh()
+    >>> W = sleigh.constraint_forms(jnp.zeros(3))          # (k, n) = (1, 3)
+    >>> W.shape, float(W[0] @ jnp.array([0.0, 0.5, 1.0]))
+    ((1, 3), 0.0)
+
+    ```
     """
 
     m: float = eqx.field(default=1.0, converter=as_float)

@@ -9,7 +9,17 @@ from ._base import AbstractSystem
 
 class Heisenberg(AbstractSystem):
     """L = ½(ẋ² + ẏ² + ż²) (1.68) on q = (x, y, z), with ż = yẋ − xẏ (1.69), i.e. the
-    one-form a = (−y, x, 1). Controls u₁, u₂ act in the x and y directions (1.70)."""
+    one-form a = (−y, x, 1). Controls u₁, u₂ act in the x and y directions (1.70).
+
+    **Example:** [X₁, X₂] = −2∂z, so the rank is full (3) at depth 2:
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> js.rank_by_depth(js.Heisenberg(), jnp.zeros(3), 2)
+    (2, 3)
+
+    ```
+    """
 
     coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "z")
     actuated: ClassVar[tuple[str, ...]] = ("x", "y")

@@ -19,6 +19,16 @@ class RollingDisk(AbstractSystem):
 
     `m` [kg], `R` radius [m], `I` inertia about the axle, `J` about a vertical diameter
     [kg·m²]. Inputs: the steering torque u_φ and the roll torque u_θ (1.47).
+
+    **Example:** steering and rolling with their brackets reach every direction of
+    (x, y, θ, φ) at depth 3 (thesis §1.7):
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> js.rank_by_depth(js.RollingDisk(), jnp.zeros(4), 3)
+    (2, 3, 4)
+
+    ```
     """
 
     m: float = eqx.field(default=1.0, converter=as_float)

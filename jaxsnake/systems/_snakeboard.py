@@ -96,6 +96,16 @@ class Snakeboard(AbstractSystem):
     The controls act on the rotor angle ψ and the wheel angle φ (`actuated`); its gaits
     are `drive_gait`, `rotate_gait` and `park_gait`. The constraints lose rank
     at φ = ±π/2, where both reduce to the same equation.
+
+    **Example:** the accessibility rank is full (5) at depth 3 away from φ = ±π/2:
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> board = js.Snakeboard(js.SnakeboardParams.realistic())
+    >>> js.rank_by_depth(board, jnp.array([0.0, 0.0, 0.0, 0.0, 0.3]), 3)
+    (3, 4, 5)
+
+    ```
     """
 
     params: SnakeboardParams = eqx.field(default_factory=SnakeboardParams.thesis)
@@ -196,6 +206,17 @@ def initial_state_from_momenta(
 
     **Raises:** `ValueError` where (2.31)–(2.35) are singular (sin 2φ = 0, the csc 2φ of
     (2.38)) or a value is not finite.
+
+    **Example:** the thesis's start, φ = 0.2 rad and θ = θ̇ = φ̇ = 0: then
+    G₁ = cos φ ẏ = c₆ = 1 (2.34) gives ẏ = sec φ, and p₄ = J₀(θ̇ + ψ̇) = c₄ gives ψ̇ = 1:
+
+    ```pycon
+    >>> import jaxsnake as js
+    >>> q, qdot, p = js.initial_state_from_momenta(js.SnakeboardParams.thesis(), phi=0.2)
+    >>> q.shape, round(float(qdot[1]), 9), round(float(qdot[3]), 9)       # (2.9); ẏ; ψ̇
+    ((7,), 1.020338845, 1.0)
+
+    ```
     """
     params = SnakeboardParams.thesis() if params is None else params
     values = dict(
