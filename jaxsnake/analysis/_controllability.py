@@ -90,7 +90,14 @@ def rank_by_depth(
     system: AbstractSystem, q: Float[Array, " n"], max_depth: int = 3, *, rtol: float = 1e-9
 ) -> tuple[int, ...]:
     """`accessibility_rank` at q for depths 1, …, `max_depth` (the growth vector of the
-    flag D ⊂ D + [D, D] ⊂ …)."""
+    flag D ⊂ D + [D, D] ⊂ …).
+
+    **Arguments:** `system` (its `kinematic_fields`); `q` `(n,)`; `max_depth` ≥ 1;
+    `rtol` as for `numerical_rank`. **Returns:** a tuple of `max_depth` ints,
+    non-decreasing; the last equals n where the system is accessible at q.
+
+    **Raises:** `ValueError` for `max_depth` < 1 or fields that are not finite at q.
+    """
     if max_depth < 1:
         raise ValueError(f"max_depth must be at least 1, got {max_depth}")
     names, vectors = accessibility_vectors(system, q, max_depth)

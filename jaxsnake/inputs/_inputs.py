@@ -10,7 +10,9 @@ from ._signals import AbstractSignal
 
 
 class AbstractInput(eqx.Module):
-    """Controls acting on a system's input coordinates (its `inputs`)."""
+    """Controls acting on a system's actuated coordinates (its `actuated`): the `control=`
+    of `simulate`. Subclasses: `AbstractTorque` (`Torque`, `FeedbackTorque`) and
+    `PrescribedShape`."""
 
 
 class AbstractTorque(AbstractInput):
@@ -23,7 +25,10 @@ class AbstractTorque(AbstractInput):
 
 
 class Torque(AbstractTorque):
-    """Open-loop torques u(t) = `signal`(t), e.g. a `SinusoidalGait` read as torques [N·m]."""
+    """Open-loop torques u(t) = `signal`(t), e.g. a `SinusoidalGait` read as torques [N·m].
+
+    **Arguments:** `signal`, an `AbstractSignal` with one value per actuated coordinate.
+    """
 
     signal: AbstractSignal
 
@@ -33,7 +38,11 @@ class Torque(AbstractTorque):
 
 class FeedbackTorque(AbstractTorque):
     """State feedback u = `fn`(t, q, q̇, `params`); `params` is a PyTree (differentiable,
-    vmappable), `fn` a pure function (static)."""
+    vmappable), `fn` a pure function (static).
+
+    **Arguments:** `fn(t, q, qdot, params) -> u` of shape `(m,)`, `q`, `qdot` the
+    physical coordinates `(n,)`; `params`.
+    """
 
     fn: Callable = eqx.field(static=True)
     params: PyTree
@@ -45,6 +54,11 @@ class FeedbackTorque(AbstractTorque):
 class PrescribedShape(AbstractInput):
     """The input coordinates follow `signal`(t) exactly (a rider moving rotor and wheels);
     the other coordinates are integrated and the torques the motion needs are solved for
-    and reported on the trajectory (`Trajectory.torques`)."""
+    and reported on the trajectory (`Trajectory.torques`).
+
+    **Arguments:** `signal`, an `AbstractSignal` with one value [rad or m] per actuated
+    coordinate; the actuated coordinates start on it at t0. Either model, in the
+    Lagrangian formulation.
+    """
 
     signal: AbstractSignal

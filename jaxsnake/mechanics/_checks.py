@@ -34,6 +34,12 @@ def check_regular(matrix, name: str, check: bool = True):
 
     Eagerly this raises `ValueError`; under `jit` it raises at run time through
     `equinox.error_if`. Never falls back to a pseudo-inverse.
+
+    **Arguments:** `matrix` `(n, n)` (or a batch `(..., n, n)`); `name`, what it is, for
+    the message; `check=False` skips the test. Singular means `reciprocal_condition`
+    below `RCOND_SINGULAR` or a non-finite entry.
+
+    **Raises:** `ValueError` (eagerly) naming `name`.
     """
     if not check:
         return matrix

@@ -21,6 +21,8 @@ def extended_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int
 
     **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`; `n` the number
     of physical coordinates.
+
+    **Returns:** `L1(Q, Qdot)` on arrays of shape `(n + k,)`, Q = (q, λ).
     """
 
     def L1(Q, Qdot):
@@ -33,7 +35,11 @@ def extended_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int
 def constraint_drift(
     constraint_forms: ConstraintForms, q: Float[Array, " n"], qdot: Float[Array, " n"]
 ) -> Float[Array, " k"]:
-    """Ẇ q̇ = (∂(W(q) q̇)/∂q) q̇, the velocity-dependent part of d/dt (W q̇)."""
+    """Ẇ q̇ = (∂(W(q) q̇)/∂q) q̇, the velocity-dependent part of d/dt (W q̇).
+
+    **Arguments:** `constraint_forms(q)` of shape `(k, n)`; `q`, `qdot` of shape `(n,)`.
+    **Returns:** shape `(k,)`, by one `jax.jvp`.
+    """
     _, drift = jax.jvp(lambda q_: constraint_forms(q_) @ qdot, (q,), (qdot,))
     return drift
 

@@ -27,6 +27,9 @@ def velocities(
     snakeboard this is q̇ = a⁻¹ p, (2.38)–(2.42). `solve(M, rhs)` replaces
     `jnp.linalg.solve` (e.g. a structured solve for batches).
 
+    **Arguments:** `L(q, qdot)`; `q`, `p` of shape `(n,)`; `check`: detect a singular M
+    (see `check_regular`). **Returns:** q̇, shape `(n,)`.
+
     **Raises:** `ValueError` if M is singular (no Legendre transform exists there).
     """
     zero = jnp.zeros_like(q)
@@ -37,7 +40,10 @@ def velocities(
 
 def hamiltonian(L: Lagrangian, *, check: bool = False, solve: Callable | None = None) -> Hamiltonian:
     """H(q, p) = p·q̇ − L(q, q̇) with q̇ = q̇(q, p) (1.37); for L₁ this is ½ pᵀa⁻¹p (2.28).
-    `solve` as for `velocities`."""
+
+    **Arguments:** `L(q, qdot)`, quadratic in q̇; `check`, `solve` as for `velocities`.
+    **Returns:** the function `H(q, p)` of two `(n,)` arrays, a scalar.
+    """
 
     def H(q, p):
         qdot = velocities(L, q, p, check=check, solve=solve)
@@ -52,7 +58,11 @@ def hamiltons_equations(
     p: Float[Array, " n"],
     force: Float[Array, " n"] | None = None,
 ) -> tuple[Float[Array, " n"], Float[Array, " n"]]:
-    """Hamilton's equations q̇ = ∂H/∂p, ṗ = −∂H/∂q + F ((1.38), (1.45), (2.29))."""
+    """Hamilton's equations q̇ = ∂H/∂p, ṗ = −∂H/∂q + F ((1.38), (1.45), (2.29)).
+
+    **Arguments:** `H(q, p)`; `q`, `p` of shape `(n,)`; `force` F of shape `(n,)`, zero
+    if `None`. **Returns:** `(qdot, pdot)`, each of shape `(n,)`.
+    """
     dH_dq, dH_dp = jax.grad(H, argnums=(0, 1))(q, p)
     pdot = -dH_dq if force is None else force - dH_dq
     return dH_dp, pdot
@@ -72,6 +82,10 @@ def complete_state(
     For each coordinate either q̇ᵢ (where `known_velocity[i]`) or pᵢ (elsewhere) is given;
     the rest follow from p = M q̇ + b. This is how the thesis's data — conserved momenta
     c₁, c₂, c₄, c₆, c₇ (2.11), (2.30) with θ̇, φ̇ — become a state.
+
+    **Arguments:** `L(q, qdot)`; `q` `(n,)`; `qdot`, `p` `(n,)`, read where given (the
+    other entries are ignored); `known_velocity` `(n,)` booleans, concrete; `check`
+    as for `velocities`. **Returns:** `(qdot, p)`, both complete, shape `(n,)`.
 
     **Raises:** `ValueError` if the equations for the unknown velocities are singular.
     """

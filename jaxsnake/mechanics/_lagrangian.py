@@ -15,17 +15,26 @@ def mass_matrix(L: Lagrangian, q: Float[Array, " n"], qdot: Float[Array, " n"]) 
     """The mass matrix M = ∂²L/∂q̇² (for L₁ of the snakeboard: the aᵢⱼ of (2.27)).
 
     **Arguments:** `L(q, qdot)` a scalar function; `q`, `qdot` of shape `(n,)`.
+
+    **Returns:** M, shape `(n, n)`, symmetric (constant in q̇ for an L quadratic in q̇).
     """
     return jax.hessian(L, argnums=1)(q, qdot)
 
 
 def momenta(L: Lagrangian, q: Float[Array, " n"], qdot: Float[Array, " n"]) -> Float[Array, " n"]:
-    """The canonical momenta p = ∂L/∂q̇ (1.36); for L₁, (2.31)–(2.37)."""
+    """The canonical momenta p = ∂L/∂q̇ (1.36); for L₁, (2.31)–(2.37).
+
+    **Arguments:** `L(q, qdot)`; `q`, `qdot` of shape `(n,)`. **Returns:** p, shape `(n,)`.
+    """
     return jax.grad(L, argnums=1)(q, qdot)
 
 
 def energy(L: Lagrangian, q: Float[Array, " n"], qdot: Float[Array, " n"]) -> Float[Array, ""]:
-    """The energy E = q̇·∂L/∂q̇ − L, equal to the Hamiltonian (1.37) on the same state."""
+    """The energy E = q̇·∂L/∂q̇ − L, equal to the Hamiltonian (1.37) on the same state.
+
+    **Arguments:** `L(q, qdot)`; `q`, `qdot` of shape `(n,)` [SI]. **Returns:** E, a
+    scalar [J for SI coordinates].
+    """
     return jnp.dot(qdot, momenta(L, q, qdot)) - L(q, qdot)
 
 
@@ -35,6 +44,9 @@ def euler_lagrange_terms(
     """M and the right-hand side f = ∂L/∂q − (∂²L/∂q̇∂q) q̇ of M q̈ = f + F (1.7), (1.43).
 
     The mixed term is one forward-mode derivative of p(q, q̇) along q̇.
+
+    **Arguments:** `L(q, qdot)`; `q`, `qdot` of shape `(n,)`.
+    **Returns:** `(M, f)`, shapes `(n, n)` and `(n,)`.
     """
     M = mass_matrix(L, q, qdot)
     dL_dq = jax.grad(L, argnums=0)(q, qdot)

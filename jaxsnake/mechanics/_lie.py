@@ -52,6 +52,8 @@ def numerical_rank(vectors: Float[Array, "K n"], rtol: float = 1e-9) -> int:
     """Number of singular values of `vectors` above `rtol` times the largest (0 if all
     vanish).
 
+    **Arguments:** `vectors` `(K, n)`, one vector a row; `rtol` the relative threshold.
+
     **Raises:** `ValueError` if the vectors are not finite.
     """
     s = np.asarray(jnp.linalg.svd(jnp.asarray(vectors), compute_uv=False))
@@ -69,6 +71,9 @@ def bracket_rank(
 
     For a mechanical system, `jaxsnake.analysis.accessibility_rank(system, q, depth)`
     takes the fields from the system (its `kinematic_fields`).
+
+    **Arguments:** `fields`, functions `(n,) -> (n,)`; `x` `(n,)`; `depth` ≥ 1; `rtol`
+    as for `numerical_rank`. **Returns:** the rank, an int in 0…n.
 
     **Raises:** `ValueError` for depth < 1 or non-finite fields at x.
     """

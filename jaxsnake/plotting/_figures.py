@@ -78,7 +78,12 @@ def plot_coordinates(traj, names=None, *, axes=None, title: str | None = None, l
 
 def plot_formulation_comparison(lagrangian, hamiltonian, names=THESIS_COORDINATES):
     """Both formulations overlaid (left) and their difference q_Lagrange − q_Hamilton
-    (right, log scale of the absolute value), one row per coordinate; returns the figure."""
+    (right, log scale of the absolute value), one row per coordinate; returns the figure.
+
+    **Arguments:** `lagrangian`, `hamiltonian`: the two `Trajectory`s of the extended
+    model on the same output times; `names`: the coordinates to show (default the
+    thesis's x, y, θ, ψ, φ, λ₁, λ₂).
+    """
     names = tuple(names)
     fig, axes = plt.subplots(len(names), 2, figsize=(11, 1.9 * len(names)), sharex=True, layout="constrained")
     axes = np.atleast_2d(axes)
@@ -121,6 +126,9 @@ def save_thesis_figures(repro, out_dir, *, dpi: int = 100, progress=None) -> lis
     Hamiltonian solution's; 2.16–2.17 its p₃ (2.36), p₅ (2.37); `COMPARISON_FIGURE` both
     overlaid with their difference. `progress` is called once per file written (e.g. a
     tqdm bar's `update`). Returns the paths.
+
+    **Arguments:** `repro` a `ThesisReproduction` (`jaxsnake.thesis.reproduce_thesis`);
+    `out_dir`, created if missing; `dpi` of the PNGs.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

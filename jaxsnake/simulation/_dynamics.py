@@ -21,7 +21,11 @@ FORMULATIONS = ("lagrangian", "hamiltonian")
 
 
 def model_lagrangian(system: AbstractSystem, model: str):
-    """The Lagrangian the model integrates: L₁ (2.8) for "extended", L for "nonholonomic"."""
+    """The Lagrangian the model integrates: L₁ (2.8) for "extended", L for "nonholonomic".
+
+    **Arguments:** `system`; `model`, one of `MODELS`. **Returns:** `L(q, qdot)` on
+    arrays of shape `(model_dimension(system, model),)`.
+    """
     if model == "extended":
         return mechanics.extended_lagrangian(
             system.lagrangian, system.constraint_forms, num_coordinates(system)
@@ -37,7 +41,11 @@ def model_dimension(system: AbstractSystem, model: str) -> int:
 
 def system_matrix(system: AbstractSystem, q):
     """K(q) = [[M, Wᵀ], [W, 0]]: the extended mass matrix (2.27) and, up to signs, the
-    matrix of the Lagrange–d'Alembert solve. It is singular where either model is."""
+    matrix of the Lagrange–d'Alembert solve. It is singular where either model is.
+
+    **Arguments:** `system`; `q` `(n,)` or longer (the first n entries are used).
+    **Returns:** K, shape `(n + k, n + k)`.
+    """
     n = num_coordinates(system)
     M = mechanics.mass_matrix(system.lagrangian, q[:n], jnp.zeros(n, q.dtype))
     W = system.constraint_forms(q[:n])

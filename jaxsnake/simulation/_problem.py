@@ -193,7 +193,13 @@ def check_initial_state(state: InitialState, options: SimulationOptions, batched
 
 
 def make_problem(system, q0, qdot0=None, p0=None, control=None, *, options: SimulationOptions):
-    """The checked `SimulationProblem` of one simulation (raises as `simulate` documents)."""
+    """The checked `SimulationProblem` of one simulation.
+
+    **Arguments:** as for `simulate` (`system`, `q0`, `qdot0` or `p0`, `control`), with
+    the keywords already made into `options`, a `SimulationOptions`.
+
+    **Raises:** `ValueError`, as `simulate` documents.
+    """
     system = as_system_or_raise(system)
     q0, qdot0, p0 = as_float(q0), as_float(qdot0), as_float(p0)
     check_arguments(system, q0, qdot0, p0, control, options)

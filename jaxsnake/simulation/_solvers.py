@@ -85,7 +85,13 @@ class UnrolledRungeKutta(diffrax.AbstractAdaptiveSolver):
 def initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0):
     """dt0 as given, or for an adaptive controller the step its initial-step selection
     picks (Hairer, Nørsett & Wanner I, II.4) for the `ODETerm` itself. (`diffeqsolve`
-    wraps its terms, for which that selection falls back to 0.01 whatever the problem.)"""
+    wraps its terms, for which that selection falls back to 0.01 whatever the problem.)
+
+    **Arguments:** `vector_field(t, y, args)`, `solver`, `controller`, the span `t0`,
+    `t1` [s], the initial state `y0` and `args`, as `diffeqsolve` takes them; `dt0` [s]
+    or `None`. **Returns:** the first step [s] (`None` kept for a non-adaptive
+    controller without `dt0`); no gradient flows through it.
+    """
     if dt0 is not None or not isinstance(controller, diffrax.AbstractAdaptiveStepSizeController):
         return dt0
     term = diffrax.ODETerm(vector_field)

@@ -118,7 +118,10 @@ class Trajectory(eqx.Module):
 
 
 def mask_after_stop(x, valid):
-    """x with rows after the stop set to NaN (the rows are computed on safe values)."""
+    """x with rows after the stop set to NaN (the rows are computed on safe values).
+
+    **Arguments:** `x` `(T, ...)`; `valid` `(T,)` booleans. **Returns:** `x`'s shape.
+    """
     mask = valid.reshape(valid.shape + (1,) * (x.ndim - 1))
     return jnp.where(mask, x, jnp.nan)
 

@@ -156,7 +156,10 @@ def num_constraints(system: AbstractSystem) -> int:
 
 
 def coordinate_index(system: AbstractSystem, names) -> np.ndarray:
-    """Indices of the named coordinates; `ValueError` for an unknown name."""
+    """Indices of the named coordinates of `system`, in the order of `names`.
+
+    **Raises:** `ValueError` for a name not in `system.coordinates`.
+    """
     idx = []
     for name in names:
         if name not in system.coordinates:
@@ -170,7 +173,11 @@ def coordinate_index(system: AbstractSystem, names) -> np.ndarray:
 
 def input_matrix(system: AbstractSystem, n: int | None = None) -> np.ndarray:
     """B (n × m): column j is the unit vector of the j-th actuated coordinate, so the
-    generalised force of controls u is F = B u. `n` pads with zero rows (for L₁)."""
+    generalised force of controls u is F = B u (1.43). `n` pads with zero rows (for L₁).
+
+    **Arguments:** `system` (its `actuated` coordinates give the m columns); `n` ≥ the
+    number of coordinates, or `None` for that number.
+    """
     idx = coordinate_index(system, system.actuated)
     n = num_coordinates(system) if n is None else n
     B = np.zeros((n, len(idx)))

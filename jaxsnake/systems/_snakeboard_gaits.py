@@ -10,6 +10,9 @@ from ..inputs import SinusoidalGait
 def drive_gait(a_psi=1.0, a_phi=0.5, omega=1.0, phase=jnp.pi) -> SinusoidalGait:
     """ψ = a_ψ sin ωt, φ = a_φ sin(ωt + δ) at the same frequency, δ = π by default.
 
+    **Arguments:** `a_psi`, `a_phi` amplitudes [rad] (or [N·m] read as torques);
+    `omega` [rad/s]; `phase` δ [rad]. **Returns:** a `SinusoidalGait` on (ψ, φ).
+
     As a prescribed shape on `SnakeboardParams.realistic()` (nonholonomic model, from
     rest) the board accelerates forward along its heading θ = 0: x grows like t²
     (1.76 m after two periods, 4π s, then 6.35 m after 8π s) while θ oscillates about 0
@@ -20,6 +23,9 @@ def drive_gait(a_psi=1.0, a_phi=0.5, omega=1.0, phase=jnp.pi) -> SinusoidalGait:
 
 def rotate_gait(a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> SinusoidalGait:
     """ψ = a_ψ sin 2ωt, φ = a_φ sin(ωt + δ): the rotor at twice the axle frequency.
+
+    **Arguments:** as for `drive_gait` (δ = 0 by default). **Returns:** a
+    `SinusoidalGait` on (ψ, φ).
 
     On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) the heading
     turns by +0.505 rad per period 2π/ω while the centre stays within 0.16 m of the
@@ -32,6 +38,9 @@ def rotate_gait(a_psi=1.0, a_phi=0.5, omega=1.0, phase=0.0) -> SinusoidalGait:
 def park_gait(a_psi=1.5, a_phi=0.7, omega=1.0, phase=jnp.pi) -> SinusoidalGait:
     """ψ = a_ψ sin(3ωt/2), φ = a_φ sin(ωt + δ): three rotor oscillations per two axle
     oscillations ("parallel parking").
+
+    **Arguments:** as for `drive_gait` (a_ψ = 1.5, a_φ = 0.7 rad, δ = π by default).
+    **Returns:** a `SinusoidalGait` on (ψ, φ).
 
     On `SnakeboardParams.realistic()` (shape, nonholonomic, from rest) each period
     4π/ω moves the board 0.71 m sideways (+y, to its left) with no net change of x or
