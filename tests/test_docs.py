@@ -1,13 +1,15 @@
 """The documentation site: `mkdocs build --strict`, every public name in the reference,
 and the docstrings' examples run against the values they state.
 
-The site builds in a subprocess started before the first test, so the examples run (in
-this process) while it builds. The public names are taken from the package at test time
-(the modules of `jaxsnake/` and their re-exports), not from the pages.
+The site builds in a subprocess started before the first test, and the two slowest
+examples run in another, while the others run in this process. The public names are
+taken from the package at test time (the modules of `jaxsnake/` and their re-exports),
+not from the pages.
 """
 
 import doctest
 import importlib
+import json
 import os
 import pkgutil
 import re
@@ -41,7 +43,7 @@ KNOWN_UNDOCUMENTED = {
     "jaxsnake.optimize.STOP_REASONS",
 }
 
-# The main entry points, each with an `Example` the test runs: (object, its module).
+# The main entry points, each with an `Example` the test runs.
 ENTRY_POINTS = {
     "simulate": jaxsnake.simulation.simulate,
     "simulate_batch": jaxsnake.simulation.simulate_batch,
@@ -73,45 +75,89 @@ def public_names(module: str) -> list[str]:
     return names
 
 
-@pytest.fixture(scope="module", autouse=True)
-def site(tmp_path_factory):
-    """The built site's folder, and the build's output; started at once, awaited on use."""
-    out = tmp_path_factory.mktemp("site")
-    env = dict(os.environ, PYTHONPATH=str(ROOT), NO_MKDOCS_2_WARNING="1", MPLBACKEND="Agg")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+def run_examples(names) -> dict:
+    """Run the docstring examples of the named entry points: for each, whether it has
+    examples, whether each shows a value, and the failure report ("" if none)."""
+    results = {}
+    for name in names:
+        obj = ENTRY_POINTS[name]
+        module = sys.modules[obj.__module__]
+        tests = [t for t in doctest.DocTestFinder().find(obj, name, module=module, globs={}) if t.examples]
+        runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+        report = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the thesis's parameters warn that they are unphysical
+            for test in tests:
+                runner.run(test, out=report.append)
+        results[name] = {
+            "has_examples": bool(tests),
+            "every_example_shows_a_value": all(any(ex.want.strip() for ex in t.examples) for t in tests),
+            "failures": runner.failures,
+            "report": "".join(report),
+        }
+    return results
+
+
+# The two slowest examples (each compiles an integration of its own) run in a second
+# process, beside the site build, so that the file's examples use both cores.
+IN_SUBPROCESS = ("GaitProblem.simulate", "simulate_batch")
+
+
+def _start(args, env):
+    return subprocess.Popen(
+        args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
 
-    def result():
-        log, _ = proc.communicate(timeout=600)
-        return proc.returncode, log, out
 
-    yield result
-    if proc.poll() is None:
-        proc.kill()
-        proc.communicate()
+@pytest.fixture(scope="module", autouse=True)
+def background(tmp_path_factory):
+    """The site build and the slow examples, started at once, awaited on use."""
+    out = tmp_path_factory.mktemp("site")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), NO_MKDOCS_2_WARNING="1", MPLBACKEND="Agg")
+    build = _start([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)], env)
+    code = (
+        "import json, sys; sys.path.insert(0, 'tests'); import test_docs; "
+        f"print('RESULTS ' + json.dumps(test_docs.run_examples({list(IN_SUBPROCESS)!r})))"
+    )
+    examples = _start([sys.executable, "-c", code], env)
+    done = {}
+
+    def wait(name):
+        if name not in done:
+            proc = build if name == "site" else examples
+            log, _ = proc.communicate(timeout=600)
+            done[name] = (proc.returncode, log)
+        return done[name]
+
+    def site():
+        rc, log = wait("site")
+        return rc, log, out
+
+    def slow_examples():
+        rc, log = wait("examples")
+        lines = [line for line in log.splitlines() if line.startswith("RESULTS ")]
+        assert rc == 0 and lines, log[-4000:]
+        return json.loads(lines[-1][len("RESULTS ") :])
+
+    yield types.SimpleNamespace(site=site, slow_examples=slow_examples)
+    for proc in (build, examples):
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+@pytest.fixture
+def site(background):
+    return background.site
 
 
 @pytest.mark.parametrize("name", sorted(ENTRY_POINTS))
-def test_entry_point_examples_run(name):
-    obj = ENTRY_POINTS[name]
-    module = sys.modules[obj.__module__]
-    tests = [t for t in doctest.DocTestFinder().find(obj, name, module=module, globs={}) if t.examples]
-    assert tests, f"{name} has no Example (a >>> block) in its docstring"
-    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    report = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the thesis's parameters warn that they are unphysical
-        for test in tests:
-            runner.run(test, out=report.append)
-    assert runner.failures == 0, "".join(report)
+def test_entry_point_examples_run(name, background):
+    result = background.slow_examples()[name] if name in IN_SUBPROCESS else run_examples([name])[name]
+    assert result["has_examples"], f"{name} has no Example (a >>> block) in its docstring"
+    assert result["failures"] == 0, result["report"]
     # Each example shows a stated value to compare with, not just a call.
-    assert all(any(ex.want.strip() for ex in t.examples) for t in tests), name
+    assert result["every_example_shows_a_value"], name
 
 
 def test_site_builds_strictly(site):
