@@ -186,15 +186,18 @@ def test_every_public_name_is_in_the_reference(site):
         ]
     assert not absent, f"public names missing from the API reference: {absent}"
 
-    # Each name of `jaxsnake` is the object of one layer's entry, and listed on the index.
+    # Each name of `jaxsnake` is the object of one layer's entry (or has its own on the
+    # index), and is listed on the index.
     index = (out / "api" / "index.html").read_text()
     layers = [m for m in PUBLIC_MODULES if m not in FRONT_ENDS]
     for name, obj in vars(jaxsnake).items():
         if name.startswith("_") or isinstance(obj, types.ModuleType):
             continue
         homes = [m for m in layers if getattr(importlib.import_module(f"jaxsnake.{m}"), name, None) is obj]
-        assert homes, f"jaxsnake.{name} comes from no documented layer"
-        assert any(f'id="jaxsnake.{m}.{name}"' in html[page_of(m)] for m in homes), name
+        if homes:
+            assert any(f'id="jaxsnake.{m}.{name}"' in html[page_of(m)] for m in homes), name
+        else:  # defined by `jaxsnake` itself: documented on the index
+            assert f'id="jaxsnake.{name}"' in index, f"jaxsnake.{name} is not documented"
         assert f"jaxsnake.{name}</code>" in index, f"jaxsnake.{name} is not listed on the API index"
 
 
@@ -210,6 +213,14 @@ def test_every_public_name_has_a_docstring():
             doc = package[f"{module}.{name}"].docstring
             if doc is None or not doc.value.strip():
                 undocumented.add(f"jaxsnake.{module}.{name}")
+    layers = [importlib.import_module(f"jaxsnake.{m}") for m in PUBLIC_MODULES if m not in FRONT_ENDS]
+    for name, obj in vars(jaxsnake).items():  # names `jaxsnake` defines itself
+        if name.startswith("_") or isinstance(obj, types.ModuleType):
+            continue
+        if not any(getattr(layer, name, None) is obj for layer in layers):
+            doc = package[name].docstring
+            if doc is None or not doc.value.strip():
+                undocumented.add(f"jaxsnake.{name}")
     assert undocumented <= KNOWN_UNDOCUMENTED, sorted(undocumented - KNOWN_UNDOCUMENTED)
     assert KNOWN_UNDOCUMENTED <= undocumented, (
         f"documented now, remove from KNOWN_UNDOCUMENTED: {sorted(KNOWN_UNDOCUMENTED - undocumented)}"

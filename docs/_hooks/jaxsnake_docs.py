@@ -5,7 +5,8 @@
   executed); this adds each to the "Examples" section of the nav, in name order, so a
   new notebook needs no edit here.
 - `<!-- jaxsnake:top-level -->` (api/index.md): the names `jaxsnake/__init__.py`
-  re-exports, each linked to its entry on its layer's page, taken from the package.
+  re-exports, each linked to its entry on its layer's page, taken from the package; a
+  name that comes from no layer (defined by `jaxsnake` itself) is documented there.
 - `<!-- jaxsnake:cli -->` (cli.md): `jaxsnake --help` and `jaxsnake COMMAND --help` for
   each command of `jaxsnake.cli.COMMANDS`, from the argparse parsers.
 """
@@ -40,10 +41,11 @@ def on_config(config, **kwargs):
 
 
 def top_level_table() -> str:
-    """A table of `jaxsnake`'s public names: the layer each comes from and a link to it."""
+    """A table of `jaxsnake`'s public names: the layer each comes from and a link to it;
+    then the names `jaxsnake` defines itself (none of a layer), documented here."""
     import jaxsnake
 
-    rows = []
+    rows, own = [], []
     for name in sorted(n for n in vars(jaxsnake) if not n.startswith("_")):
         obj = getattr(jaxsnake, name)
         if isinstance(obj, types.ModuleType):
@@ -55,9 +57,20 @@ def top_level_table() -> str:
             (layer for layer in LAYERS if getattr(getattr(jaxsnake, layer), name, None) is obj), None
         )
         if layer is None:
-            raise ValueError(f"jaxsnake.{name} is re-exported from no layer: document it on a layer's page")
-        rows.append(f"| `jaxsnake.{name}` | {layer} | [`jaxsnake.{layer}.{name}`][jaxsnake.{layer}.{name}] |")
-    return "| name | layer | documented at |\n|---|---|---|\n" + "\n".join(rows)
+            own.append(name)
+            rows.append(f"| `jaxsnake.{name}` | `jaxsnake` | [`jaxsnake.{name}`][jaxsnake.{name}] |")
+        else:
+            rows.append(
+                f"| `jaxsnake.{name}` | {layer} | [`jaxsnake.{layer}.{name}`][jaxsnake.{layer}.{name}] |"
+            )
+    table = "| name | layer | documented at |\n|---|---|---|\n" + "\n".join(rows)
+    if not own:
+        return table
+    members = "".join(f"\n        - {name}" for name in own)
+    return (
+        f"{table}\n\n## Defined in `jaxsnake` itself\n\n"
+        f"::: jaxsnake\n    options:\n      show_root_toc_entry: false\n      members:{members}\n"
+    )
 
 
 def cli_help() -> str:
