@@ -39,7 +39,7 @@ def accessibility_vectors(
 ) -> tuple[list[str], Float[Array, "K n"]]:
     """The kinematic fields and their left-normed brackets up to `depth`, evaluated at q.
 
-    Brackets [f, g](q) = Dg f − Df g are formed by forward-mode autodiff (`jax.jvp`), see
+    Brackets `[f, g](q) = Dg f − Df g` are formed by forward-mode autodiff (`jax.jvp`), see
     `jaxsnake.mechanics.lie_bracket`, as listed by `bracket_fields`.
 
     **Arguments:** `system`; `q` of shape (n,) [SI units]; `depth` ≥ 1; `fields` to use
@@ -90,7 +90,14 @@ def rank_by_depth(
     system: AbstractSystem, q: Float[Array, " n"], max_depth: int = 3, *, rtol: float = 1e-9
 ) -> tuple[int, ...]:
     """`accessibility_rank` at q for depths 1, …, `max_depth` (the growth vector of the
-    flag D ⊂ D + [D, D] ⊂ …)."""
+    flag D ⊂ D + [D, D] ⊂ …).
+
+    **Arguments:** `system` (its `kinematic_fields`); `q` `(n,)`; `max_depth` ≥ 1;
+    `rtol` as for `numerical_rank`. **Returns:** a tuple of `max_depth` ints,
+    non-decreasing; the last equals n where the system is accessible at q.
+
+    **Raises:** `ValueError` for `max_depth` < 1 or fields that are not finite at q.
+    """
     if max_depth < 1:
         raise ValueError(f"max_depth must be at least 1, got {max_depth}")
     names, vectors = accessibility_vectors(system, q, max_depth)
@@ -99,5 +106,5 @@ def rank_by_depth(
 
 
 def bracket_at(f: VectorField, g: VectorField, q: Float[Array, " n"]) -> Float[Array, " n"]:
-    """[f, g](q) = Dg(q) f(q) − Df(q) g(q) (a convenience for checks and notebooks)."""
+    """`[f, g](q) = Dg(q) f(q) − Df(q) g(q)` (a convenience for checks and notebooks)."""
     return jax.jit(lie_bracket(f, g))(as_float(q))

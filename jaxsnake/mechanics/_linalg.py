@@ -25,6 +25,7 @@ partial pivoting, the default) and "schur" (`schur_solve`, faster in batches).""
 
 
 def check_linear_solver(name: str) -> str:
+    """`name` if it is one of `LINEAR_SOLVERS`. **Raises:** `ValueError` otherwise."""
     if name not in LINEAR_SOLVERS:
         raise ValueError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {name!r}")
     return name
@@ -95,7 +96,7 @@ def schur_solve(
     f: Float[Array, " n"],
     b: Float[Array, " k"],
 ) -> tuple[Float[Array, " n"], Float[Array, " k"], Float[Array, ""]]:
-    """Solve [[M, C], [A, 0]] [x; μ] = [f; b] by the Schur complement S = A M⁻¹ C:
+    """Solve `[[M, C], [A, 0]] [x; μ] = [f; b]` by the Schur complement S = A M⁻¹ C:
 
         S μ = A M⁻¹ f − b,   x = M⁻¹ (f − C μ),   det K = det M · det(−S).
 

@@ -14,11 +14,18 @@ from ..inputs import AbstractTorque, PrescribedShape, signal_derivatives
 from ..systems import AbstractSystem, coordinate_index, input_matrix, num_constraints, num_coordinates
 
 MODELS = ("extended", "nonholonomic")
+"""The values of `model=`: the thesis's L₁ (2.7)–(2.8), or Lagrange–d'Alembert (1.47)."""
 FORMULATIONS = ("lagrangian", "hamiltonian")
+"""The values of `formulation=`: Euler–Lagrange (2.10) on (q, q̇), or Hamilton (2.29) on
+(q, p), the latter for the extended model only."""
 
 
 def model_lagrangian(system: AbstractSystem, model: str):
-    """The Lagrangian the model integrates: L₁ (2.8) for "extended", L for "nonholonomic"."""
+    """The Lagrangian the model integrates: L₁ (2.8) for "extended", L for "nonholonomic".
+
+    **Arguments:** `system`; `model`, one of `MODELS`. **Returns:** `L(q, qdot)` on
+    arrays of shape `(model_dimension(system, model),)`.
+    """
     if model == "extended":
         return mechanics.extended_lagrangian(
             system.lagrangian, system.constraint_forms, num_coordinates(system)
@@ -27,13 +34,18 @@ def model_lagrangian(system: AbstractSystem, model: str):
 
 
 def model_dimension(system: AbstractSystem, model: str) -> int:
+    """N, the length of q in `model`: n + k for "extended" (the λ's, (2.9)), else n."""
     n = num_coordinates(system)
     return n + num_constraints(system) if model == "extended" else n
 
 
 def system_matrix(system: AbstractSystem, q):
     """K(q) = [[M, Wᵀ], [W, 0]]: the extended mass matrix (2.27) and, up to signs, the
-    matrix of the Lagrange–d'Alembert solve. It is singular where either model is."""
+    matrix of the Lagrange–d'Alembert solve. It is singular where either model is.
+
+    **Arguments:** `system`; `q` `(n,)` or longer (the first n entries are used).
+    **Returns:** K, shape `(n + k, n + k)`.
+    """
     n = num_coordinates(system)
     M = mechanics.mass_matrix(system.lagrangian, q[:n], jnp.zeros(n, q.dtype))
     W = system.constraint_forms(q[:n])

@@ -22,6 +22,16 @@ class RollingDisk(AbstractSystem):
 
     **Raises:** `ValueError` naming the field for a value that is not a positive, finite
     real scalar (or 1-D array of one length, for a batch).
+
+    **Example:** steering and rolling with their brackets reach every direction of
+    (x, y, θ, φ) at depth 3 (thesis §1.7):
+
+    ```pycon
+    >>> import jax.numpy as jnp, jaxsnake as js
+    >>> js.rank_by_depth(js.RollingDisk(), jnp.zeros(4), 3)
+    (2, 3, 4)
+
+    ```
     """
 
     m: float = eqx.field(default=1.0, converter=as_float)
