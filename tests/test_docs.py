@@ -37,9 +37,6 @@ PUBLIC_MODULES = tuple(m.name for m in pkgutil.iter_modules(jaxsnake.__path__) i
 # changing (the CLI, the optimisers); they are shown in the reference all the same. A
 # name documented since must leave this set (the test says so).
 KNOWN_UNDOCUMENTED = {
-    "jaxsnake.cli.COMMANDS",
-    "jaxsnake.cli.build_parser",
-    "jaxsnake.cli.main",
     "jaxsnake.optimize.STOP_REASONS",
 }
 

@@ -25,13 +25,21 @@ from ._output import check_folder as check_folder
 
 # Command modules, in the order `jaxsnake --help` lists them.
 COMMANDS = ("thesis", "simulate", "optimize", "bench")
+"""The command modules (`jaxsnake/cli/_NAME.py`), in the order `jaxsnake --help` lists them."""
 
 EXIT_SUCCESS = 0
+"""Exit status: the command did what it was asked."""
 EXIT_STOPPED_EARLY = 1
+"""Exit status: a run stopped early (a singularity, the step limit); its outputs up to the
+stop are written and `manifest.json` says `stopped_early`."""
 EXIT_USAGE = 2
+"""Exit status: bad usage (an option, `--init`, an unusable `--out`), one line on stderr."""
 EXIT_IO = 3
+"""Exit status: an I/O failure while writing; the previous outputs are kept."""
 EXIT_INTERNAL = 70  # EX_SOFTWARE of sysexits.h
+"""Exit status: an internal error (a bug), with its traceback."""
 EXIT_INTERRUPTED = 130
+"""Exit status: interrupted (SIGINT); the folder holds the complete previous or new state."""
 
 
 class UsageError(Exception):
@@ -44,6 +52,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `jaxsnake` argument parser with one subcommand per module of `COMMANDS` (a bad
+    option raises `UsageError` instead of exiting)."""
     parser = _Parser(prog="jaxsnake", description="Differentiable snakeboard mechanics in JAX.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
