@@ -1,9 +1,11 @@
 """Gradients through trajectories and gait optimisation with optax.
 
 A `GaitProblem` fixes the board, model, input kind and horizon; objectives are
-composable functions of the `Trajectory`; `optimize_gait` runs any optax optimiser on
-them; `optimize_gait_constrained` adds equality constraints (a target pose) by the
-method of multipliers. `drive_task` and `park_task` are the two reference tasks.
+composable functions of the `Trajectory`; `optimize_gait` minimises them by a
+bound-aware quasi-Newton method (`ProjectedLBFGS`, the default) or any optax optimiser;
+`optimize_gait_constrained` adds equality constraints (a target pose) by the method of
+multipliers; the `*_multistart` variants run many starts in one batched call per round.
+`drive_task` and `park_task` are the two reference tasks.
 """
 
 from ._bounds import Box as Box
@@ -20,10 +22,15 @@ from ._objectives import trapezoid_weights as trapezoid_weights
 from ._optimize import STOP_REASONS as STOP_REASONS
 from ._optimize import GaitLoss as GaitLoss
 from ._optimize import History as History
+from ._optimize import MultiStartResult as MultiStartResult
 from ._optimize import OptimizationResult as OptimizationResult
 from ._optimize import optimize_gait as optimize_gait
 from ._optimize import optimize_gait_constrained as optimize_gait_constrained
+from ._optimize import optimize_gait_constrained_multistart as optimize_gait_constrained_multistart
+from ._optimize import optimize_gait_multistart as optimize_gait_multistart
 from ._problem import GaitProblem as GaitProblem
+from ._quasi_newton import ProjectedLBFGS as ProjectedLBFGS
+from ._quasi_newton import projected_gradient as projected_gradient
 from ._results import gait_from_dict as gait_from_dict
 from ._results import gait_to_dict as gait_to_dict
 from ._results import load_result as load_result

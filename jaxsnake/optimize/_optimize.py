@@ -1,4 +1,4 @@
-"""`optimize_gait`: gradient-based gait optimisation with any optax optimiser."""
+"""`optimize_gait`: gradient-based gait optimisation, by `ProjectedLBFGS` or any optax optimiser."""
 
 import functools
 import math
@@ -13,10 +13,21 @@ from jaxtyping import Array, Float, Int, PyTree
 from tqdm.auto import tqdm
 
 from ._bounds import Box
+from ._multistart import LaneRun, minimize_projected
 from ._objectives import AbstractObjective, AugmentedLagrangian, TargetPose
 from ._problem import GaitProblem
+from ._quasi_newton import ProjectedLBFGS
 
-STOP_REASONS = ("max_iters", "gtol", "no_improvement", "non_finite", "constraint_tol")
+STOP_REASONS = (
+    "max_iters",
+    "gtol",
+    "no_improvement",
+    "non_finite",
+    "constraint_tol",
+    "linesearch_failed",
+    "max_outer",
+)
+CONVERGED = ("gtol", "constraint_tol")
 
 
 class History(eqx.Module):
@@ -53,7 +64,21 @@ class History(eqx.Module):
 class OptimizationResult(eqx.Module):
     """What `optimize_gait` found: the best `gait` and its `loss`, the `initial_gait` and
     `initial_loss`, the `history`, `num_iterations`, `num_evaluations` (gradient
-    evaluations in all) and `stop_reason` (one of `STOP_REASONS`)."""
+    evaluations in all, line-search trials included) and `stop_reason` (one of
+    `STOP_REASONS`; `converged` is True only for "gtol" and "constraint_tol", never for
+    an iteration limit), and:
+
+    - `optimizer`: "projected_lbfgs" or "optax" (any optax transformation);
+    - `projected_grad_norm`: ‖x − P(x − ∇f)‖₂ at the returned gait over the free
+      parameters (P the projection onto the bounds; the plain gradient norm without
+      bounds); for a constrained run, the norm of the gradient of the Lagrangian
+      ∇J + Jcᵀλ at the returned gait and `multipliers` λ;
+    - `num_forward`: forward-only simulations besides the gradients (constrained runs);
+    - `seconds_per_evaluation`: median wall time of one gradient evaluation (one lane of
+      a batched call) after compilation, for turning evaluations into simulation
+      equivalents (NaN where not measured);
+    - `multipliers`, `residual`: constrained runs only (else None).
+    """
 
     gait: PyTree
     loss: Float[Array, ""]
@@ -63,6 +88,34 @@ class OptimizationResult(eqx.Module):
     num_iterations: int = eqx.field(static=True)
     num_evaluations: int = eqx.field(static=True)
     stop_reason: str = eqx.field(static=True)
+    optimizer: str = eqx.field(static=True, default="optax")
+    projected_grad_norm: float = eqx.field(static=True, default=float("nan"))
+    num_forward: int = eqx.field(static=True, default=0)
+    seconds_per_evaluation: float = eqx.field(static=True, default=float("nan"))
+    multipliers: Float[Array, " c"] | None = None
+    residual: Float[Array, " c"] | None = None
+
+    @property
+    def converged(self) -> bool:
+        return self.stop_reason in CONVERGED
+
+
+class MultiStartResult(eqx.Module):
+    """Runs from several starts: `results` (one `OptimizationResult` per start, in the
+    order of the starts), `best_index` (the converged run with the least loss, else the
+    least loss of all) and `rounds` (batched value-and-gradient calls made)."""
+
+    results: tuple
+    best_index: int = eqx.field(static=True)
+    rounds: int = eqx.field(static=True, default=0)
+
+    @property
+    def best(self) -> OptimizationResult:
+        return self.results[self.best_index]
+
+    @property
+    def losses(self) -> np.ndarray:
+        return np.asarray([float(r.loss) for r in self.results])
 
 
 class GaitLoss(eqx.Module):
@@ -126,13 +179,20 @@ def optimize_gait(
     bounds: Box | None = None,
     trainable: PyTree | None = None,
     max_iters: int = 200,
-    gtol: float = 1e-8,
+    gtol: float | None = None,
     ftol: float = 1e-12,
     patience: int = 25,
     progress: bool = True,
     desc: str = "optimize_gait",
 ) -> OptimizationResult:
-    """Minimise J(simulate(gait)) over the gait parameters with an optax optimiser.
+    """Minimise J(simulate(gait)) over the gait parameters, by default with the
+    bound-aware quasi-Newton method `ProjectedLBFGS`, or with any optax optimiser.
+
+    With `ProjectedLBFGS` (the default) the bounds are handled by the method itself
+    (active set and projected line search, whatever the `Box`'s method) and the run
+    stops when the projected-gradient norm is below `gtol` (default 1e-6), on
+    `max_iters` accepted steps, or when its line search fails; `ftol`/`patience` do not
+    apply. The rest of this docstring describes the optax path.
 
     Each iteration is one jit-compiled step (value and gradient by reverse-mode autodiff
     through the diffrax solve, checkpointed adjoint; then the optimiser update). L-BFGS
@@ -145,13 +205,14 @@ def optimize_gait(
     - `objective`: an `AbstractObjective` of the trajectory (compose pieces with `+`,
       `*`; to maximise, negate), or with `problem=None` any scalar function of the gait;
     - `gait`: the initial gait (`SinusoidalGait`, `FourierGait`, any signal);
-    - `optimizer`: any optax `GradientTransformation` (default `optax.lbfgs()`). The
-      step is compiled once per optimiser object: reuse the object across calls;
+    - `optimizer`: a `ProjectedLBFGS` (default) or any optax `GradientTransformation`.
+      The optax step is compiled once per optimiser object: reuse the object across calls;
     - `bounds`: a `Box` (tanh reparametrisation or projection); the initial gait must lie
       in it;
     - `trainable`: a PyTree like `gait` with 1 for entries to optimise and 0 for fixed
       ones (default: all entries);
-    - `max_iters`; early stopping when the gradient norm falls below `gtol`, or when the
+    - `max_iters`; early stopping when the gradient norm falls below `gtol` (default
+      1e-8 here), or when the
       best loss has not improved by more than `ftol`·(1 + |loss|) for `patience`
       iterations, or when the loss is not finite;
     - `progress`: show a tqdm bar.
@@ -165,7 +226,20 @@ def optimize_gait(
         raise ValueError(f"max_iters must be at least 1, got {max_iters}")
     if problem is not None and not isinstance(objective, AbstractObjective):
         raise ValueError("with a problem, objective must be an AbstractObjective of the trajectory")
-    optimizer = _default_lbfgs() if optimizer is None else optimizer
+    if optimizer is None or isinstance(optimizer, ProjectedLBFGS):
+        return optimize_gait_multistart(
+            problem,
+            objective,
+            [gait],
+            optimizer,
+            bounds=bounds,
+            trainable=trainable,
+            max_iters=max_iters,
+            gtol=1e-6 if gtol is None else gtol,
+            progress=progress,
+            desc=desc,
+        ).best
+    gtol = 1e-8 if gtol is None else gtol
     if bounds is not None and not bounds.contains(gait, tol=1e-12):
         raise ValueError("the initial gait lies outside the bounds")
     ones = jax.tree_util.tree_map(jnp.ones_like, gait)
@@ -238,13 +312,16 @@ def optimize_gait(
         num_iterations=len(losses) - 1,
         num_evaluations=count,
         stop_reason=reason,
+        projected_grad_norm=float(norms[i]),
     )
 
 
-@eqx.filter_jit
-def _cost_and_residual(problem, cost, constraint, gait):
+def _terms(problem, cost, constraint, gait):
     traj = problem.simulate(gait)
     return cost(traj), constraint.residual(traj)
+
+
+_cost_and_residual = eqx.filter_jit(_terms)
 
 
 def optimize_gait_constrained(
@@ -266,8 +343,12 @@ def optimize_gait_constrained(
 ) -> tuple[OptimizationResult, Float[Array, " c"]]:
     """min J(traj) subject to c(traj) = 0 (c = `constraint.residual`, e.g. reaching a
     pose) by the method of multipliers: repeatedly minimise the augmented Lagrangian
-    J + λ·c + ½μ|c|² with `optimize_gait` (default L-BFGS), then λ ← λ + μc, raising μ by
-    `penalty_growth` when |c| has not fallen by a factor 4, until max |cᵢ| ≤ `tol`.
+    J + λ·c + ½μ|c|² with `optimize_gait` (default `ProjectedLBFGS`), then λ ← λ + μc,
+    raising μ by `penalty_growth` when |c| has not fallen by a factor 4, until
+    max |cᵢ| ≤ `tol` (with `ProjectedLBFGS`: and the inner run converged, so that the
+    gradient of the Lagrangian J + λ·c at the returned gait, with λ the final estimate
+    λ + μc, is below the inner `gtol`, default 1e-6; see
+    `optimize_gait_constrained_multistart`).
 
     **Returns:** `(result, residual)`: the result's `loss` is the cost J of its gait and
     `history` joins the inner runs; `residual` is c at the returned gait.
@@ -276,6 +357,16 @@ def optimize_gait_constrained(
     """
     if not (tol > 0 and penalty > 0):
         raise ValueError(f"tol and penalty must be positive, got {tol}, {penalty}")
+    if optimizer is None or isinstance(optimizer, ProjectedLBFGS):
+        unknown = set(inner) - {"gtol"}
+        if unknown:
+            raise ValueError(f"ProjectedLBFGS takes no inner options {sorted(unknown)} (only gtol)")
+        res = optimize_gait_constrained_multistart(
+            problem, cost, constraint, [gait], optimizer, tol=tol, penalty=penalty,
+            penalty_growth=penalty_growth, max_outer=max_outer, max_iters=max_iters, bounds=bounds,
+            trainable=trainable, progress=progress, **inner,
+        ).best  # fmt: skip
+        return res, res.residual
     # One optimiser object for all inner runs: a new one would recompile the step.
     optimizer = _default_lbfgs() if optimizer is None else optimizer
     lam = jnp.zeros_like(constraint.target)
@@ -326,3 +417,234 @@ def optimize_gait_constrained(
         ),
         c,
     )
+
+
+# --- ProjectedLBFGS: single and multiple starts ---
+
+
+def _lane_result(layout, full, start, run: LaneRun, per_eval: float, name: str) -> OptimizationResult:
+    free = np.asarray(layout.free, int)
+
+    def gait_of(x, base=full):
+        flat = np.array(base, float)
+        flat[free] = x
+        return layout.unflatten(jnp.asarray(flat))
+
+    def grad_of(g):
+        flat = np.zeros_like(np.asarray(full, float))
+        flat[free] = g
+        return layout.unflatten(jnp.asarray(flat))
+
+    def stack(trees):
+        return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *trees)
+
+    history = History(
+        loss=jnp.asarray(run.fs),
+        grad_norm=jnp.asarray(run.pgs),
+        params=stack([gait_of(x) for x in run.xs]),
+        evaluations=jnp.asarray(run.evals),
+        grad=stack([grad_of(g) for g in run.grads]),
+    )
+    # The last accepted iterate: f decreases along accepted steps up to the rounding
+    # allowance of the approximate-Wolfe acceptance, and the stopping test is made there.
+    i = len(run.fs) - 1
+    return OptimizationResult(
+        gait=gait_of(run.xs[i]),
+        loss=jnp.asarray(run.fs[i]),
+        initial_gait=start,
+        initial_loss=jnp.asarray(run.fs[0]),
+        history=history,
+        num_iterations=run.iterations,
+        num_evaluations=run.evaluations,
+        stop_reason=run.status,
+        optimizer=name,
+        projected_grad_norm=run.pgs[i],
+        seconds_per_evaluation=per_eval,
+    )
+
+
+def _best_index(results) -> int:
+    losses = np.asarray([float(r.loss) for r in results])
+    ok = np.asarray([r.converged for r in results])
+    pool = np.where(ok, losses, np.inf) if ok.any() else losses
+    return int(np.argmin(np.where(np.isfinite(pool), pool, np.inf)))
+
+
+def _check_starts(gaits, max_iters):
+    gaits = list(gaits)
+    if not gaits:
+        raise ValueError("at least one start is needed (got 0)")
+    if max_iters < 1:
+        raise ValueError(f"max_iters must be at least 1, got {max_iters}")
+    return gaits
+
+
+def optimize_gait_multistart(
+    problem: GaitProblem | None,
+    objective,
+    gaits,
+    optimizer: ProjectedLBFGS | None = None,
+    *,
+    bounds: Box | None = None,
+    trainable: PyTree | None = None,
+    max_iters: int = 200,
+    gtol: float = 1e-6,
+    progress: bool = True,
+    desc: str = "optimize_gait",
+) -> MultiStartResult:
+    """`optimize_gait` with `ProjectedLBFGS` from every gait of `gaits` at once: all
+    starts advance in lockstep and each round evaluates every start's value and gradient
+    in one batched call (a `vmap` of the gradient through the simulation), so N starts
+    cost about one compilation and N lanes per call. The best converged run is kept.
+
+    **Arguments:** as `optimize_gait`; `gaits` a sequence of gaits of one structure.
+
+    **Returns:** a `MultiStartResult` (`.best`, `.results`, `.best_index`).
+
+    **Raises:** `ValueError` for no starts, starts of different structures, bounds with
+    lower > upper, a start outside the bounds, or a non-finite objective at a start.
+    """
+    gaits = _check_starts(gaits, max_iters)
+    if problem is not None and not isinstance(objective, AbstractObjective):
+        raise ValueError("with a problem, objective must be an AbstractObjective of the trajectory")
+    opts = ProjectedLBFGS() if optimizer is None else optimizer
+    layout, fulls, runs, per_round, rounds, _ = minimize_projected(
+        problem, [objective] * len(gaits), gaits, opts, bounds=bounds, trainable=trainable,
+        max_iters=max_iters, gtol=gtol, progress=progress, desc=desc,
+    )  # fmt: skip
+    per_eval = per_round / len(gaits)
+    results = tuple(
+        _lane_result(layout, fulls[b], gaits[b], run, per_eval, opts.name) for b, run in enumerate(runs)
+    )
+    return MultiStartResult(results, _best_index(results), rounds)
+
+
+@eqx.filter_jit
+def _costs_and_residuals(problem, cost, constraint, gaits):
+    return jax.vmap(lambda g: _terms(problem, cost, constraint, g))(gaits)
+
+
+def _stack_gaits(gaits):
+    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *gaits)
+
+
+def optimize_gait_constrained_multistart(
+    problem: GaitProblem,
+    cost: AbstractObjective,
+    constraint: TargetPose,
+    gaits,
+    optimizer: ProjectedLBFGS | None = None,
+    *,
+    tol: float = 1e-4,
+    penalty: float = 10.0,
+    penalty_growth: float = 10.0,
+    max_outer: int = 10,
+    max_iters: int = 100,
+    gtol: float = 1e-6,
+    bounds: Box | None = None,
+    trainable: PyTree | None = None,
+    progress: bool = True,
+) -> MultiStartResult:
+    """min J subject to c = 0 (the method of multipliers of `optimize_gait_constrained`)
+    from every gait of `gaits` at once, each start with its own multipliers λ and
+    penalty μ; each inner minimisation of J + λ·c + ½μ|c|² runs all starts still open in
+    one batched `ProjectedLBFGS` (starts already done wait, frozen).
+
+    A start is done (`stop_reason` "constraint_tol", `converged`) when max |cᵢ| ≤ `tol`
+    and its inner run stopped on `gtol`: then, with λ* = λ + μc (reported as
+    `multipliers`), ∇J + ∂cᵀλ* is the gradient of the inner objective, so its norm
+    (`projected_grad_norm`, the projected one with bounds) is at most `gtol`: the
+    first-order (KKT) conditions of the constrained problem hold to `gtol`. A start still
+    open after `max_outer` steps stops with "max_outer" (or "max_iters" when its last
+    inner run hit the iteration limit) and is not converged.
+
+    **Returns:** a `MultiStartResult`; each result has `loss` = J, `residual` = c and
+    `multipliers` at its gait; `num_forward` counts the extra forward simulations.
+
+    **Raises:** `ValueError` as `optimize_gait_multistart`, or for non-positive
+    `tol`/`penalty`.
+    """
+    gaits = _check_starts(gaits, max_iters)
+    if not (tol > 0 and penalty > 0):
+        raise ValueError(f"tol and penalty must be positive, got {tol}, {penalty}")
+    if max_outer < 1:
+        raise ValueError(f"max_outer must be at least 1, got {max_outer}")
+    opts = ProjectedLBFGS() if optimizer is None else optimizer
+    B = len(gaits)
+    c_dim = int(np.size(constraint.target))
+    lams = np.zeros((B, c_dim))
+    mus = np.full(B, float(penalty))
+    c_norm = np.full(B, np.inf)
+    done = np.zeros(B, bool)
+    current = list(gaits)
+    histories = [[] for _ in range(B)]
+    evaluations = np.zeros(B, int)
+    iterations = np.zeros(B, int)
+    forward = np.ones(B, int)
+    final = [None] * B
+    reasons = ["max_outer"] * B
+    multipliers = [None] * B
+    residuals = [None] * B
+    costs0, _ = _costs_and_residuals(problem, cost, constraint, _stack_gaits(gaits))
+    rounds, per_eval, memory = 0, float("nan"), None
+    for outer in range(max_outer):
+        objectives = [
+            AugmentedLagrangian(cost, constraint, jnp.asarray(lams[b]), jnp.asarray(mus[b])) for b in range(B)
+        ]
+        # The curvature pairs carry over: λ and μ change the Hessian of the augmented
+        # Lagrangian little between outer steps, and a cold start would begin each inner
+        # run with steepest descent on a problem of condition ~μ.
+        layout, fulls, runs, per_round, n_rounds, memory = minimize_projected(
+            problem, objectives, current, opts, bounds=bounds, trainable=trainable, max_iters=max_iters,
+            gtol=gtol, frozen=done, memory=memory, progress=progress,
+            desc=f"augmented Lagrangian {outer + 1}/{max_outer} (mu={float(np.min(mus[~done])):.3g})",
+        )  # fmt: skip
+        rounds += n_rounds
+        per_eval = per_round / B
+        for b, run in enumerate(runs):
+            if run is None:
+                continue
+            res = _lane_result(layout, fulls[b], current[b], run, per_eval, opts.name)
+            histories[b].append(res.history)
+            evaluations[b] += res.num_evaluations
+            iterations[b] += res.num_iterations
+            current[b] = res.gait
+            final[b] = res
+        costs, cs = _costs_and_residuals(problem, cost, constraint, _stack_gaits(current))
+        costs, cs = np.asarray(costs), np.asarray(cs)
+        for b in np.flatnonzero(~done):
+            forward[b] += 1
+            c = cs[b]
+            lam_star = lams[b] + mus[b] * c
+            multipliers[b], residuals[b] = lam_star, c
+            new_norm = float(np.max(np.abs(c)))
+            if new_norm <= tol and final[b].stop_reason == "gtol":
+                done[b], reasons[b] = True, "constraint_tol"
+                continue
+            reasons[b] = "max_iters" if final[b].stop_reason == "max_iters" else "max_outer"
+            lams[b] = lam_star
+            if new_norm > tol and new_norm > 0.25 * c_norm[b]:
+                mus[b] *= penalty_growth
+            c_norm[b] = new_norm
+        if done.all():
+            break
+    results = tuple(
+        OptimizationResult(
+            gait=current[b],
+            loss=jnp.asarray(costs[b]),
+            initial_gait=gaits[b],
+            initial_loss=jnp.asarray(costs0[b]),
+            history=History.concatenate(histories[b]),
+            num_iterations=int(iterations[b]),
+            num_evaluations=int(evaluations[b]),
+            stop_reason=reasons[b],
+            optimizer=opts.name,
+            projected_grad_norm=final[b].projected_grad_norm,
+            num_forward=int(forward[b]),
+            seconds_per_evaluation=per_eval,
+            multipliers=jnp.asarray(multipliers[b]),
+            residual=jnp.asarray(residuals[b]),
+        )
+        for b in range(B)
+    )
+    return MultiStartResult(results, _best_index(results), rounds)

@@ -5,9 +5,10 @@ J₀ = 0.3, J₁ = 0.05, J = 0.6) with a prescribed shape, starting at rest at t
 with heading 0, over T = 4π.
 
 - **drive**: ψ = a_ψ sin t, φ = a_φ sin(t + δ); maximise x(T) subject to |a_ψ| ≤ 1.5,
-  |a_φ| ≤ 1.0 (Adam with projection onto the box).
+  |a_φ| ≤ 1.0 (`ProjectedLBFGS`, the bound-aware quasi-Newton method; Adam with
+  projection onto the box on request).
 - **park**: Fourier gait, K = 3 harmonics, ω = 0.5; reach (x, y, θ) = (0, 0.25, 0) at T
-  with the least ∫(ψ̇² + φ̇²) dt (method of multipliers around L-BFGS).
+  with the least ∫(ψ̇² + φ̇²) dt (method of multipliers around `ProjectedLBFGS`).
 """
 
 import functools
@@ -25,6 +26,7 @@ from ._bounds import Box
 from ._objectives import Displacement, ShapeEffort, TargetPose
 from ._optimize import OptimizationResult, optimize_gait, optimize_gait_constrained
 from ._problem import GaitProblem
+from ._quasi_newton import ProjectedLBFGS
 
 HORIZON = 4 * np.pi
 DRIVE_BOUNDS = ((-1.5, -1.0), (1.5, 1.0))
@@ -33,8 +35,11 @@ PARK_TOLERANCE = 1e-3
 PARK_OMEGA = 0.5
 PARK_HARMONICS = 3
 # Initial penalty μ of the method of multipliers: large enough that the effort cannot
-# shrink the gait to the trivial stationary point s = 0 (where the pose cannot be moved).
-PARK_PENALTY = 1e4
+# shrink the gait to the trivial stationary point s = 0 (where the pose cannot be moved:
+# there ½μ|c|² = ½μ·0.25² = 31 for μ = 1e3, against an effort of about 6 at the
+# optimum), small enough that the inner problems (condition ~μ) stay well conditioned
+# (1e4 left the inner runs at their iteration limit).
+PARK_PENALTY = 1e3
 
 
 @functools.cache
@@ -90,24 +95,45 @@ def drive_objective():
     return -Displacement((1.0, 0.0))
 
 
+def drive_starts(n: int, seed: int = 0, first=None) -> list[SinusoidalGait]:
+    """`n` starts for the drive task: `first` (default the shipped initial gait), then
+    a_ψ, a_φ uniform in the box and δ uniform in [−π, π) (seeded)."""
+    if n < 1:
+        raise ValueError(f"the number of starts must be at least 1, got {n}")
+    rng = np.random.default_rng(seed)
+    (lo_psi, lo_phi), (hi_psi, hi_phi) = DRIVE_BOUNDS
+    starts = [drive_initial_gait() if first is None else first]
+    for _ in range(n - 1):
+        starts.append(
+            drive_gait(rng.uniform(lo_psi, hi_psi), rng.uniform(lo_phi, hi_phi), rng.uniform(-np.pi, np.pi))
+        )
+    return starts
+
+
 def solve_drive(
     problem: GaitProblem | None = None,
     *,
     max_iters: int = 150,
     learning_rate: float = 0.05,
+    optimizer: str = "projected_lbfgs",
+    gtol: float = 1e-6,
     gait=None,
     progress: bool = True,
 ) -> OptimizationResult:
-    """The drive task by Adam with projection onto the amplitude box."""
+    """The drive task by `ProjectedLBFGS` (the default; stops on the projected-gradient
+    norm `gtol`) or, with `optimizer="adam"`, Adam with projection onto the amplitude box."""
     problem = task_problem() if problem is None else problem
+    if optimizer not in ("projected_lbfgs", "adam"):
+        raise ValueError(f"optimizer must be 'projected_lbfgs' or 'adam', got {optimizer!r}")
     return optimize_gait(
         problem,
         drive_objective(),
         drive_initial_gait() if gait is None else gait,
-        adam(learning_rate),
+        adam(learning_rate) if optimizer == "adam" else ProjectedLBFGS(),
         bounds=drive_bounds("project"),
         trainable=drive_trainable(),
         max_iters=max_iters,
+        gtol=gtol if optimizer != "adam" else None,
         progress=progress,
         desc="drive",
     )
@@ -183,28 +209,55 @@ def park_constraint():
     return TargetPose(PARK_TARGET)
 
 
+def park_starts(n: int, seed: int = 0, first=None, scale: float = 0.3) -> list[FourierGait]:
+    """`n` starts for the park task: `first` (default the shipped 3 : 2 gait), then that
+    gait with Gaussian noise of standard deviation `scale` on every coefficient (seeded)."""
+    if n < 1:
+        raise ValueError(f"the number of starts must be at least 1, got {n}")
+    rng = np.random.default_rng(seed)
+    base = park_initial_gait() if first is None else first
+    starts = [base]
+    for _ in range(n - 1):
+        starts.append(
+            FourierGait(
+                base.omega,
+                base.cos + scale * rng.standard_normal(base.cos.shape),
+                base.sin + scale * rng.standard_normal(base.sin.shape),
+            )
+        )
+    return starts
+
+
 def solve_park(
     problem: GaitProblem | None = None,
     *,
     max_iters: int = 100,
     max_outer: int = 8,
     tol: float = 1e-4,
+    gtol: float = 1e-6,
+    optimizer: str = "projected_lbfgs",
     gait=None,
     progress: bool = True,
 ) -> tuple[OptimizationResult, Float[Array, "3"]]:
-    """The park task by the method of multipliers around L-BFGS; returns the result and
-    the final residual (x, y, θ)(T) − target."""
+    """The park task by the method of multipliers around `ProjectedLBFGS` (default; the
+    result then carries the multipliers and the norm of the gradient of the Lagrangian)
+    or, with `optimizer="lbfgs"`, around `optax.lbfgs()`; returns the result and the
+    final residual (x, y, θ)(T) − target."""
     problem = task_problem() if problem is None else problem
+    if optimizer not in ("projected_lbfgs", "lbfgs"):
+        raise ValueError(f"optimizer must be 'projected_lbfgs' or 'lbfgs', got {optimizer!r}")
+    extra = {"gtol": gtol} if optimizer == "projected_lbfgs" else {}
     return optimize_gait_constrained(
         problem,
         park_cost(),
         park_constraint(),
         park_initial_gait() if gait is None else gait,
-        lbfgs(),
+        lbfgs() if optimizer == "lbfgs" else ProjectedLBFGS(),
         tol=tol,
         penalty=PARK_PENALTY,
         max_outer=max_outer,
         max_iters=max_iters,
         trainable=park_trainable(),
         progress=progress,
+        **extra,
     )
