@@ -3,9 +3,15 @@
     jaxsnake optimize --task drive --out runs/drive
     jaxsnake optimize --task park --out runs/park --iters 100 --outer 8
     jaxsnake optimize --task park --out runs/park2 --init runs/park/result.json
+    jaxsnake optimize --task drive --out runs/drive5 --starts 5
 
-Writes DIR/result.json (gait, model parameters, objective, final (x, y, θ)), DIR/loss.png,
-DIR/paths.png (before and after) and DIR/animation.gif.
+The default optimiser is the bound-aware quasi-Newton method (projected L-BFGS); with
+--starts N it runs N starts (the shipped or --init gait, then seeded random ones) in one
+batched gradient call per round and keeps the best. Writes DIR/result.json (gait, model
+parameters, objective, final (x, y, θ), optimiser, stopping reason, iterations,
+simulation equivalents, final projected-gradient norm, and per start the same),
+DIR/loss.png, DIR/paths.png (before and after) and DIR/animation.gif. Progress and
+warnings (a run stopped on its iteration limit is not converged) go to stderr.
 """
 
 import math
@@ -13,7 +19,7 @@ import sys
 from pathlib import Path
 
 TASKS = ("drive", "park")
-OPTIMIZERS = ("adam", "lbfgs")
+OPTIMIZERS = ("projected-lbfgs", "adam", "lbfgs")
 
 
 def add_parser(subparsers):
@@ -27,7 +33,24 @@ def add_parser(subparsers):
     parser.add_argument("--iters", type=int, default=None, help="iterations (per outer step for park)")
     parser.add_argument("--outer", type=int, default=8, help="park: augmented-Lagrangian outer steps")
     parser.add_argument(
-        "--optimizer", choices=OPTIMIZERS, default=None, help="default: drive adam, park lbfgs"
+        "--optimizer",
+        choices=OPTIMIZERS,
+        default="projected-lbfgs",
+        help="projected-lbfgs (default: bound-aware quasi-Newton), adam (drive: with projection), "
+        "lbfgs (optax.lbfgs)",
+    )
+    parser.add_argument("--starts", type=int, default=1, help="starts run together (projected-lbfgs)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    parser.add_argument(
+        "--gtol", type=float, default=1e-6, help="stop when the projected-gradient norm is below this"
+    )
+    parser.add_argument(
+        "--bounds",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("A_PSI", "A_PHI"),
+        help="drive: |a_psi| <= A_PSI, |a_phi| <= A_PHI (default 1.5 1.0)",
     )
     parser.add_argument("--lr", type=float, default=0.05, help="Adam learning rate")
     parser.add_argument("--outputs", type=int, default=65, help="output times over [0, 4π]")
@@ -55,9 +78,35 @@ def _check(args):
         raise ValueError(f"--tol must be positive, got {args.tol}")
     if args.frames < 1:
         raise ValueError(f"--frames must be at least 1, got {args.frames}")
+    if args.starts < 1:
+        raise ValueError(f"--starts must be at least 1, got {args.starts}")
+    if args.starts > 1 and args.optimizer != "projected-lbfgs":
+        raise ValueError(f"--starts {args.starts} needs --optimizer projected-lbfgs")
+    if not (math.isfinite(args.gtol) and args.gtol > 0):
+        raise ValueError(f"--gtol must be positive, got {args.gtol}")
+    if args.bounds is not None and args.task != "drive":
+        raise ValueError("--bounds applies to the drive task only")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
+
+
+def _finite_or_none(v):
+    return float(v) if v is not None and math.isfinite(v) else None
+
+
+def _median_time(fn, repeat: int = 7) -> float:
+    import time
+
+    import jax
+
+    jax.block_until_ready(fn())
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t)
+    return sorted(times)[len(times) // 2]
 
 
 def run(args) -> int:
@@ -83,32 +132,40 @@ def run(args) -> int:
             )
     problem = opt.task_problem(args.outputs, args.rtol)
     progress = not args.no_progress
-    optimizer = args.optimizer or ("adam" if args.task == "drive" else "lbfgs")
-    optax_opt = opt._tasks.adam(args.lr) if optimizer == "adam" else opt._tasks.lbfgs()
+    optimizer = args.optimizer
+    if optimizer == "projected-lbfgs":
+        optax_opt = opt.ProjectedLBFGS()
+    else:
+        optax_opt = opt._tasks.adam(args.lr) if optimizer == "adam" else opt._tasks.lbfgs()
     extra = {}
     if args.task == "drive":
-        start = gait0 if gait0 is not None else opt.drive_initial_gait()
-        result = opt.optimize_gait(
-            problem,
-            opt._tasks.drive_objective(),
-            start,
-            optax_opt,
-            bounds=opt._tasks.drive_bounds("project" if optimizer == "adam" else "tanh"),
-            trainable=opt._tasks.drive_trainable(),
-            max_iters=args.iters or 150,
-            progress=progress,
-            desc="drive",
-        )
-        objective = -float(result.loss)  # x(4π)
+        if args.bounds is None:
+            bounds = opt._tasks.drive_bounds("tanh" if optimizer == "lbfgs" else "project")
+        else:
+            a_psi, a_phi = args.bounds
+            bounds = opt.Box.around(
+                opt.drive_initial_gait(),
+                {"amplitude": ([-a_psi, -a_phi], [a_psi, a_phi])},
+                method="tanh" if optimizer == "lbfgs" else "project",
+            )
+        starts = opt._tasks.drive_starts(args.starts, args.seed, first=gait0)
+        kwargs = dict(bounds=bounds, trainable=opt._tasks.drive_trainable(), max_iters=args.iters or 150)
+        if optimizer == "projected-lbfgs":
+            multi = opt.optimize_gait_multistart(
+                problem, opt._tasks.drive_objective(), starts, optax_opt, gtol=args.gtol,
+                progress=progress, desc="drive", **kwargs,
+            )  # fmt: skip
+        else:
+            one = opt.optimize_gait(
+                problem, opt._tasks.drive_objective(), starts[0], optax_opt, progress=progress,
+                desc="drive", **kwargs,
+            )  # fmt: skip
+            multi = opt.MultiStartResult((one,), 0)
+        objectives = [-float(r.loss) for r in multi.results]  # x(4π)
         extra["objective_name"] = "x(4π) [m], maximised"
     else:
-        start = gait0 if gait0 is not None else opt.park_initial_gait()
-        result, residual = opt.optimize_gait_constrained(
-            problem,
-            opt._tasks.park_cost(),
-            opt._tasks.park_constraint(),
-            start,
-            optax_opt,
+        starts = opt._tasks.park_starts(args.starts, args.seed, first=gait0)
+        kwargs = dict(
             tol=args.tol,
             penalty=opt._tasks.PARK_PENALTY,
             max_outer=args.outer,
@@ -116,13 +173,64 @@ def run(args) -> int:
             trainable=opt._tasks.park_trainable(),
             progress=progress,
         )
-        objective = float(result.loss)
+        if optimizer == "projected-lbfgs":
+            multi = opt.optimize_gait_constrained_multistart(
+                problem, opt._tasks.park_cost(), opt._tasks.park_constraint(), starts, optax_opt,
+                gtol=args.gtol, **kwargs,
+            )  # fmt: skip
+        else:
+            one, residual = opt.optimize_gait_constrained(
+                problem, opt._tasks.park_cost(), opt._tasks.park_constraint(), starts[0], optax_opt, **kwargs
+            )
+            extra["residual"] = [float(v) for v in residual]
+            multi = opt.MultiStartResult((one,), 0)
+        objectives = [float(r.loss) for r in multi.results]
         extra["objective_name"] = "∫(ψ̇² + φ̇²) dt [rad²/s], minimised subject to the final pose"
         extra["target"] = list(opt._tasks.PARK_TARGET)
-        extra["residual"] = [float(v) for v in residual]
+    result = multi.best
 
     simulate = eqx.filter_jit(problem.simulate)
-    before, after = simulate(start), simulate(result.gait)
+    before, after = simulate(starts[multi.best_index]), simulate(result.gait)
+    # One gradient in forward simulations, measured in this run: the optimiser's median
+    # time per evaluation (one lane of its batched call) over a compiled forward run.
+    forward_s = _median_time(lambda: simulate(result.gait).q_final)
+    cost = result.seconds_per_evaluation / forward_s if math.isfinite(result.seconds_per_evaluation) else None
+
+    def summary(r, value):
+        equivalents = None if cost is None else r.num_evaluations * cost + r.num_forward
+        out = {
+            "objective": value,
+            "stop_reason": r.stop_reason,
+            "converged": r.converged,
+            "iterations": r.num_iterations,
+            "gradient_evaluations": r.num_evaluations,
+            "forward_simulations": r.num_forward,
+            "simulation_equivalents": equivalents,
+            "projected_grad_norm": _finite_or_none(r.projected_grad_norm),
+            "gait": opt.gait_to_dict(r.gait),
+        }
+        if r.multipliers is not None:
+            out["multipliers"] = [float(v) for v in r.multipliers]
+            out["residual"] = [float(v) for v in r.residual]
+        return out
+
+    per_start = [summary(r, v) for r, v in zip(multi.results, objectives, strict=True)]
+    best = per_start[multi.best_index]
+    if "residual" in best:
+        extra["residual"], extra["multipliers"] = best["residual"], best["multipliers"]
+    for i, row in enumerate(per_start):
+        print(
+            f"start {i}: objective {row['objective']:.8g}, {row['stop_reason']} after "
+            f"{row['iterations']} iterations, {row['gradient_evaluations']} gradients, "
+            f"projected gradient {row['projected_grad_norm']}",
+            file=sys.stderr,
+        )
+        if not row["converged"]:
+            print(
+                f"jaxsnake: warning: start {i} stopped on {row['stop_reason']} "
+                f"(projected gradient {row['projected_grad_norm']}): not converged",
+                file=sys.stderr,
+            )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     opt.save_result(
@@ -131,15 +239,22 @@ def run(args) -> int:
         gait=result.gait,
         params=problem.system.params,
         model=problem.model,
-        objective=objective,
+        objective=objectives[multi.best_index],
         final_state=after.q_final,
-        optimizer=optimizer,
+        optimizer=result.optimizer if optimizer == "projected-lbfgs" else optimizer,
+        stop_reason=result.stop_reason,
+        converged=result.converged,
         iterations=result.num_iterations,
         gradient_evaluations=result.num_evaluations,
-        stop_reason=result.stop_reason,
+        forward_simulations=result.num_forward,
+        simulation_equivalents=best["simulation_equivalents"],
+        gradient_cost_in_simulations=cost,
+        projected_grad_norm=best["projected_grad_norm"],
+        best_start=multi.best_index,
+        starts=per_start,
         **extra,
     )
-    ax = plot_loss_curve(result.history, title=f"{args.task}: loss ({optimizer})")
+    ax = plot_loss_curve(result.history, title=f"{args.task}: loss ({optimizer}, best start)")
     ax.figure.savefig(out / "loss.png", dpi=100)
     plt.close(ax.figure)
     fig = plot_before_after(before, after, title=f"{args.task}: path before and after optimisation")
@@ -147,8 +262,9 @@ def run(args) -> int:
     plt.close(fig)
     animate_board(after, out / "animation.gif", frames=args.frames, title=f"{args.task}: optimised gait")
     x, y, theta = (float(v) for v in after.q_final[:3])
+    best_value = objectives[multi.best_index]
     print(
-        f"{args.task}: objective {objective:.6g}, final (x, y, θ) = ({x:.6g}, {y:.6g}, {theta:.6g}); "
+        f"{args.task}: objective {best_value:.6g}, final (x, y, θ) = ({x:.6g}, {y:.6g}, {theta:.6g}); "
         f"wrote {out / 'result.json'}",
         file=sys.stdout,
     )

@@ -2,6 +2,7 @@
 
 import functools
 import math
+import time
 
 import equinox as eqx
 import jax
@@ -260,9 +261,14 @@ def optimize_gait(
     count = 0
     best, since_best, reason = math.inf, 0, "max_iters"
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False)
+    step_times, timed_evals = [], 0
     for it in range(max_iters + 1):
+        t_step = time.perf_counter()
         value, gnorm, z_new, new_state, steps, grad = _step(z, opt_state, loss, optimizer)
         value, gnorm = float(value), float(gnorm)
+        if it > 0:  # the first call compiles
+            step_times.append(time.perf_counter() - t_step)
+            timed_evals += int(steps) if _uses_linesearch(opt_state) else 1
         # value_and_grad_from_state reuses the line search's last evaluation after step 0.
         count += 1 if (it == 0 or not _uses_linesearch(opt_state)) else 0
         count += int(steps) if _uses_linesearch(opt_state) else 0
@@ -313,6 +319,7 @@ def optimize_gait(
         num_evaluations=count,
         stop_reason=reason,
         projected_grad_norm=float(norms[i]),
+        seconds_per_evaluation=sum(step_times) / timed_evals if timed_evals else float("nan"),
     )
 
 
