@@ -28,6 +28,7 @@ round evaluates every lane's trial point in one `vmap` of the value and gradient
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -123,13 +124,24 @@ def init_state(x0, memory_size: int, frozen=False, memory=None) -> LaneState:
     )
 
 
+def _free(x, g, lower, upper):
+    scale = 1e-12 * (1.0 + jnp.abs(x))
+    active = ((x <= lower + scale) & (g > 0)) | ((x >= upper - scale) & (g < 0))
+    return ~active
+
+
+def _steepest(x, g, lower, upper, opts: ProjectedLBFGS):
+    """−γ₀ g on the free variables, γ₀ = min(1, first_step / ‖g_F‖)."""
+    gf = jnp.where(_free(x, g, lower, upper), g, 0.0)
+    gnorm = jnp.linalg.norm(gf)
+    return -jnp.minimum(1.0, opts.first_step / jnp.maximum(gnorm, 1e-300)) * gf
+
+
 def _direction(x, g, S, Y, stored, lower, upper, opts: ProjectedLBFGS):
     """(d, steepest): the quasi-Newton direction on the free variables (zero on the
     active set), or the scaled steepest descent when there is no usable pair or the
     quasi-Newton direction does not descend."""
-    scale = 1e-12 * (1.0 + jnp.abs(x))
-    active = ((x <= lower + scale) & (g > 0)) | ((x >= upper - scale) & (g < 0))
-    free = ~active
+    free = _free(x, g, lower, upper)
     q = jnp.where(free, g, 0.0)
     Sf, Yf = jnp.where(free, S, 0.0), jnp.where(free, Y, 0.0)
     sy = jnp.sum(Sf * Yf, -1)
@@ -137,25 +149,27 @@ def _direction(x, g, S, Y, stored, lower, upper, opts: ProjectedLBFGS):
     ss = jnp.sum(Sf * Sf, -1)
     ok = stored & (sy > 1e-10 * jnp.sqrt(ss * yy))
     rho = jnp.where(ok, 1.0 / jnp.where(ok, sy, 1.0), 0.0)
+
+    def first_loop(q, pair):  # newest to oldest
+        s, y, r = pair
+        a = r * (s @ q)
+        return q - a * y, a
+
+    q, alphas = jax.lax.scan(first_loop, q, (Sf, Yf, rho), reverse=True)
     m = S.shape[0]
-    alphas = [None] * m
-    for i in reversed(range(m)):  # newest (last) to oldest
-        alphas[i] = rho[i] * (Sf[i] @ q)
-        q = q - alphas[i] * Yf[i]
-    newest = jnp.max(jnp.where(ok, jnp.arange(m), -1))
-    gnorm = jnp.linalg.norm(jnp.where(free, g, 0.0))
-    gamma0 = jnp.minimum(1.0, opts.first_step / jnp.maximum(gnorm, 1e-300))
-    gamma = jnp.where(
-        newest >= 0, sy[jnp.maximum(newest, 0)] / jnp.maximum(yy[jnp.maximum(newest, 0)], 1e-300), gamma0
-    )
-    r = gamma * q
-    for i in range(m):  # oldest to newest
-        beta = rho[i] * (Yf[i] @ r)
-        r = r + (alphas[i] - beta) * Sf[i]
+    newest = jnp.maximum(jnp.max(jnp.where(ok, jnp.arange(m), -1)), 0)
+    gamma = sy[newest] / jnp.maximum(yy[newest], 1e-300)
+
+    def second_loop(r, pair):  # oldest to newest
+        s, y, rh, a = pair
+        return r + (a - rh * (y @ r)) * s, None
+
+    r, _ = jax.lax.scan(second_loop, gamma * q, (Sf, Yf, rho, alphas))
     d_qn = -jnp.where(free, r, 0.0)
-    d_sd = -gamma0 * jnp.where(free, g, 0.0)
+    d_sd = _steepest(x, g, lower, upper, opts)
+    gnorm = jnp.linalg.norm(jnp.where(free, g, 0.0))
     descent = (d_qn @ g) < -1e-14 * jnp.linalg.norm(d_qn) * gnorm
-    use_qn = (newest >= 0) & descent & jnp.all(jnp.isfinite(d_qn))
+    use_qn = jnp.any(ok) & descent & jnp.all(jnp.isfinite(d_qn))
     return jnp.where(use_qn, d_qn, d_sd), ~use_qn
 
 
@@ -196,7 +210,7 @@ def advance(state: LaneState, ft, gt, lower, upper, opts: ProjectedLBFGS, gtol, 
     alpha_new = jnp.clip(a_quad, 0.1 * state.alpha, 0.5 * state.alpha)
     ls_steps = state.ls_steps + 1
     exhausted = ls_steps >= opts.max_linesearch
-    d_sd, _ = _direction(state.x, state.g, S, Y, jnp.zeros_like(state.stored), lower, upper, opts)
+    d_sd = _steepest(state.x, state.g, lower, upper, opts)
     restart = exhausted & ~state.steepest
     give_up = exhausted & state.steepest
     rej_d = jnp.where(restart, d_sd, state.d)
