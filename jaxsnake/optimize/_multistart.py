@@ -142,6 +142,9 @@ def minimize_projected(
             raise ValueError(f"start {i} has another structure than start 0")
     free = np.asarray(layout.free, int)
     fulls = np.stack([layout.flatten(g) for g in gaits])
+    for b, full in enumerate(fulls):
+        if not np.all(np.isfinite(full)):
+            raise ValueError(f"the objective is not finite at start {b}: its gait has non-finite parameters")
     x0 = fulls[:, free]
     n = free.size
     if bounds is None:
@@ -166,10 +169,15 @@ def minimize_projected(
     times, rounds = [], 0
     while True:
         t = time.perf_counter()
-        state, accepted = _round(
-            problem, objectives, layout, fulls_j, state, lower_j, upper_j, opts, gtol_j, max_iters_j
-        )
-        status = np.asarray(state.status)
+        try:
+            state, accepted = _round(
+                problem, objectives, layout, fulls_j, state, lower_j, upper_j, opts, gtol_j, max_iters_j
+            )
+            status = np.asarray(state.status)
+        except eqx.EquinoxRuntimeError as err:  # a check inside the solve (e.g. a NaN input)
+            bar.close()
+            where = "at a start" if rounds == 0 else f"in round {rounds + 1}"
+            raise ValueError(f"the simulation failed {where}: {str(err).strip().splitlines()[-1]}") from err
         times.append(time.perf_counter() - t)
         rounds += 1
         accepted = np.asarray(accepted)
