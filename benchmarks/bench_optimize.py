@@ -306,15 +306,15 @@ def main():
     # drive has 3 parameters: its gradient is cheapest in forward mode (jacfwd); park's 12
     # are cheaper in reverse mode (the default). Each gradient is counted at its measured cost.
     drive = drive_task(dataclasses.replace(problem, mode="forward"))
-    results["drive"] = compare(drive, 300 if quick else 1500, 100, 0.5, rows, quick)
-    park_budget, park_iters = (1500, 150) if quick else (8000, 400)
+    results["drive"] = compare(drive, 300 if quick else 1000, 100, 0.5, rows, quick)
+    park_budget, park_iters = (1500, 150) if quick else (5000, 300)
     # CMA-ES's step size on park: 0.05 per coefficient (0.3 sent most samples into the
     # singular configuration φ = ±90°, where the simulation stops and the pose is never reached)
     results["park"] = compare(park_task(problem), park_budget, park_iters, 0.05, rows, quick)
     args.out.mkdir(parents=True, exist_ok=True)
     figure(results, args.out / "convergence.png")
     print(f"\nwrote {args.out / 'convergence.png'}")
-    ms = park_constrained(problem, 2 if quick else 4, 100, 4 if quick else 8)
+    ms = park_constrained(problem, 2 if quick else 3, 100, 4 if quick else 8)
     best = ms.best
     rows.append(
         dict(figure="park constrained: effort at the target (best start)", value=float(best.loss),
