@@ -36,9 +36,13 @@ from ._results import gait_to_dict as gait_to_dict
 from ._results import load_result as load_result
 from ._results import save_result as save_result
 from ._tasks import GridSearch as GridSearch
+from ._tasks import drive_bounds as drive_bounds
 from ._tasks import drive_grid_search as drive_grid_search
 from ._tasks import drive_initial_gait as drive_initial_gait
+from ._tasks import drive_starts as drive_starts
+from ._tasks import drive_trainable as drive_trainable
 from ._tasks import park_initial_gait as park_initial_gait
+from ._tasks import park_starts as park_starts
 from ._tasks import solve_drive as solve_drive
 from ._tasks import solve_park as solve_park
 from ._tasks import task_problem as task_problem
