@@ -32,8 +32,10 @@ CONVERGED = ("gtol", "constraint_tol")
 
 
 class History(eqx.Module):
-    """One row per evaluated iterate: `loss` (n,), `grad_norm` (n,) (Euclidean norm of the
-    gradient with respect to the optimiser's free variables), `params` (the gait at each
+    """One row per evaluated iterate (for `ProjectedLBFGS`: per accepted iterate, its
+    rejected line-search trials counted in `evaluations` only): `loss` (n,), `grad_norm`
+    (n,) (Euclidean norm of the gradient with respect to the optimiser's free variables;
+    the projected gradient for `ProjectedLBFGS` and for projection bounds), `params` (the gait at each
     iterate, a gait whose leaves have a leading axis n), `grad` (the gradient with respect
     to the optimiser's variables, like `params`; for no bounds or projection these are the
     gait parameters themselves), `evaluations` (n,) cumulative
