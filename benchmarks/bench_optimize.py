@@ -216,7 +216,7 @@ def compare(task, budget, max_iters, sigma0, out_rows, quick):
         print(f"  {ref} / projected L-BFGS equivalents to target: " + (f"{ratio:.1f}x" if ratio else "n/a"))
         out_rows.append(
             dict(
-                figure=f"{task.name}: sim-equivalents to within 1e-4 of best, projected L-BFGS",
+                figure=f"{task.name}: sims to within 1e-4 of best, projected L-BFGS",
                 value=g if g else float(budget),
                 unit="simulations",
                 reference=r if r else (float(budget) if not quick else None),
