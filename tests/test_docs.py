@@ -36,9 +36,7 @@ PUBLIC_MODULES = tuple(m.name for m in pkgutil.iter_modules(jaxsnake.__path__) i
 # Public names without a docstring, each defined in a file that another branch is
 # changing (the CLI, the optimisers); they are shown in the reference all the same. A
 # name documented since must leave this set (the test says so).
-KNOWN_UNDOCUMENTED = {
-    "jaxsnake.optimize.STOP_REASONS",
-}
+KNOWN_UNDOCUMENTED: set[str] = set()
 
 # The main entry points, each with an `Example` the test runs.
 ENTRY_POINTS = {
