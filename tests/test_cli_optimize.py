@@ -182,8 +182,9 @@ def test_bad_starts_and_bounds_exit_2(argv, message, tmp_path, capsys):
 
 
 def test_start_outside_bounds_or_not_finite_exits_2(tmp_path, capsys):
-    """--init with |a_ψ| = 2 > 1.5 (outside the box) and with a_ψ = NaN (objective not
-    finite at the start): exit status 2 and one line on stderr naming the problem."""
+    """--init with |a_ψ| = 2 > 1.5 (outside the box) and with a NaN in the gait (the gait's
+    own check names the field when the file is loaded, before any objective is
+    evaluated): exit status 2 and one line on stderr naming the problem."""
     bad = _write_drive_result(tmp_path / "outside.json", 2.0)
     rc, _ = _run(tmp_path, "--task", "drive", "--init", str(bad))
     err = capsys.readouterr().err
@@ -194,7 +195,8 @@ def test_start_outside_bounds_or_not_finite_exits_2(tmp_path, capsys):
     nan.write_text(json.dumps(data))
     rc, _ = _run(tmp_path, "--task", "drive", "--init", str(nan))
     err = capsys.readouterr().err
-    assert rc == 2 and "not finite at start 0" in err.strip().splitlines()[-1]
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert "SinusoidalGait.amplitude must be finite" in err
 
 
 def test_older_result_files_still_load(tmp_path):

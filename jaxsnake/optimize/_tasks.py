@@ -87,6 +87,8 @@ def drive_trainable() -> SinusoidalGait:
 
 
 def drive_bounds(method: str = "project") -> Box:
+    """The drive task's box |a_ψ| ≤ 1.5, |a_φ| ≤ 1 around the initial gait (`Box.around`),
+    enforced by projection (`method="project"`) or a tanh reparametrisation ("tanh")."""
     return Box.around(drive_initial_gait(), {"amplitude": DRIVE_BOUNDS}, method=method)
 
 
