@@ -88,3 +88,23 @@ def lagrange_dalembert(
     W = constraint_forms(q)
     b = -constraint_drift(constraint_forms, q, qdot) - stabilization * (W @ qdot)
     return saddle_point_solve(M, f, W, b, check=check)
+
+
+def multiplier_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int) -> Lagrangian:
+    """L_μ = L + Σₐ μₐ ωᵃ(q)·q̇ on the coordinates (q, μ) of length n + k: the multipliers as
+    coordinates *without* derivatives, the form of the thesis's variational disk (1.26).
+
+    Its Hessian (1.78) has rank n of n + k (no μ̇ appears), p_μ ≈ 0 are its primary
+    constraints, and the integrability conditions of the Hamilton–Jacobi method give back
+    W q̇ = 0 as secondary constraints (`guler_system`). Its q-equations are those of L₁
+    (`extended_lagrangian`) with μ = λ̇ and W q̇ = 0 (the vakonomic equations).
+
+    **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`; `n` the number
+    of physical coordinates.
+    """
+
+    def L_mu(Q, Qdot):
+        q, qdot, mu = Q[:n], Qdot[:n], Q[n:]
+        return L(q, qdot) + jnp.dot(mu, constraint_forms(q) @ qdot)
+
+    return L_mu
