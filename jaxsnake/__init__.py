@@ -61,3 +61,19 @@ from .optimize import OptimizationResult as OptimizationResult
 from .optimize import load_result as load_result
 from .optimize import optimize_gait as optimize_gait
 from .optimize import optimize_gait_constrained as optimize_gait_constrained
+
+# isort: split
+
+# --- singular Lagrangians: Dirac and Hamilton–Jacobi (Güler) (issue 11) ---
+from . import analysis as analysis
+from . import simulation as simulation
+from .analysis import ConstraintReport as ConstraintReport
+from .analysis import analyze_constraints as analyze_constraints
+from .mechanics import GulerSystem as GulerSystem
+from .mechanics import guler_system as guler_system
+from .mechanics import hessian_rank as hessian_rank
+from .mechanics import multiplier_lagrangian as multiplier_lagrangian
+from .mechanics import poisson_bracket as poisson_bracket
+from .simulation import GulerTrajectory as GulerTrajectory
+from .simulation import integrate_guler as integrate_guler
+from .systems import SINGULAR_EXAMPLES as SINGULAR_EXAMPLES

@@ -9,7 +9,7 @@ import importlib
 import sys
 
 # Command modules, in the order `jaxsnake --help` lists them.
-COMMANDS = ("thesis", "simulate", "optimize", "bench")
+COMMANDS = ("thesis", "simulate", "optimize", "bench", "constraints")
 
 
 class UsageError(Exception):
