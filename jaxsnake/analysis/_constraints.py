@@ -101,7 +101,7 @@ class ConstraintReport(eqx.Module):
         for g in self.generations:
             label = "primary" if g.generation == 1 else "secondary" if g.generation == 2 else "tertiary+"
             lines.append(f"  generation {g.generation} ({label}, {g.origin}): {len(g.indices)} constraints")
-            for i, c, v in zip(g.indices, g.classes, g.values):
+            for i, c, v in zip(g.indices, g.classes, g.values, strict=True):
                 lines.append(f"    phi{i + 1}: {c} class, value {v:.3g} at the state")
         lines.append(f"  classes: {self.num_first_class} first class, {self.num_second_class} second class")
         if self.fixed_times:
@@ -193,7 +193,9 @@ class SingularSetReport(eqx.Module):
 
     def __str__(self) -> str:
         lines = [f"singular set ({', '.join(self.coordinates)}):"]
-        for label, rank, ns, wr in zip(self.labels, self.ranks, self.null_spaces, self.form_ranks):
+        for label, rank, ns, wr in zip(
+            self.labels, self.ranks, self.null_spaces, self.form_ranks, strict=True
+        ):
             form = "" if wr is None else f", constraint one-forms rank {wr}"
             lines.append(f"  {label}: Hessian rank {rank} of {len(self.coordinates)}{form}")
             for v in ns:
