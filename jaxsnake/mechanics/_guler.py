@@ -112,15 +112,14 @@ def _project(constraints: PhaseFunction, n: int, x, iterations: int = 12):
 
 def _generation_stats(L, split, constraints, primary, H0, n):
     """One compiled, vmapped evaluation at points x = (q, p) of what a generation needs: the
-    constraints Φ and their Jacobian, the Schur complement (constant rank), C = {Φ, H'_μ} and
-    h = {Φ, H'₀}."""
+    constraints Φ and their Jacobian, C = {Φ, H'_μ} and h = {Φ, H'₀}."""
 
     def one(x):
         def phi(y):
             return constraints(y[:n], y[n:])
 
         C, h = _conditions(constraints, primary, H0)(x[:n], x[n:])
-        return phi(x), jax.jacfwd(phi)(x), schur_complement(L, split, x[:n]), C, h
+        return phi(x), jax.jacfwd(phi)(x), C, h
 
     return jax.jit(jax.vmap(one))
 
@@ -289,6 +288,16 @@ def guler_system(
     scale = 1.0 + float(jnp.max(jnp.abs(x0)))
     schur_scale = max(float(hr.singular_values[0]), np.finfo(float).tiny) if n else 1.0
 
+    # Constant rank near the state: the Schur complement of W_aa vanishes at nearby q.
+    near = q + 0.1 * (1.0 + float(jnp.max(jnp.abs(q)))) * jnp.asarray(rng.standard_normal((4, n)))
+    S = np.asarray(jax.jit(jax.vmap(lambda q_: schur_complement(L, split, q_)))(near))
+    if np.max(np.abs(S)) > 1e3 * rtol * schur_scale:
+        raise ValueError(
+            "the rank of the Hessian (1.78) is not constant near this state (the Schur complement "
+            f"W_mumu − W_mua W_aa⁻¹ W_amu reaches {float(np.max(np.abs(S))):.3g} nearby): this is a "
+            "singular set of a regular Lagrangian, not a singular Lagrangian"
+        )
+
     for generation in range(1, max_generations + 1):
         current = _concat(tuple(functions))
         project = jax.jit(jax.vmap(lambda x_, c=current: _project(c, n, x_)))
@@ -307,16 +316,10 @@ def guler_system(
         offsets_fd = eps * np.concatenate([np.eye(2 * n), -np.eye(2 * n)])
         fd_points = jnp.concatenate([points, points[0] + jnp.asarray(offsets_fd)])
         st = _generation_stats(L, split, current, primary, H0_qp, n)(fd_points)
-        Phi, J, S, C, h = (np.asarray(a) for a in st)
+        Phi, J, C, h = (np.asarray(a) for a in st)
         npts = points.shape[0]
         Cfd, hfd = C[npts:], h[npts:]
-        Phi, J, S, C, h = Phi[:npts], J[:npts], S[:npts], C[:npts], h[:npts]
-        if np.max(np.abs(S)) > 1e3 * rtol * schur_scale:
-            raise ValueError(
-                "the rank of the Hessian (1.78) is not constant near this state (the Schur complement "
-                f"W_mumu − W_mua W_aa⁻¹ W_amu reaches {float(np.max(np.abs(S))):.3g} nearby): "
-                "this is a singular set of a regular Lagrangian, not a singular Lagrangian"
-            )
+        Phi, J, C, h = Phi[:npts], J[:npts], C[:npts], h[:npts]
         ref = points[0]
         m = Phi.shape[1]
         rankC, _ = numerical_rank(np.linalg.svd(C[0], compute_uv=False), rtol, atol * scale)

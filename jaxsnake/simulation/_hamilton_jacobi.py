@@ -40,6 +40,10 @@ class GulerTrajectory(eqx.Module):
     num_steps: Array
 
 
+def _free_coordinates(system: GulerSystem) -> np.ndarray:
+    return np.asarray(system.split.singular, int)[np.asarray(system.free_times, int)]
+
+
 def _free_velocities(times: Callable | None, t, nfree: int, dtype):
     if nfree == 0:
         return jnp.zeros(0, dtype), jnp.zeros(0, dtype)
@@ -54,7 +58,8 @@ class _Field(eqx.Module):
     def __call__(self, t, y, args):
         n = self.system.n
         q, p = y[:n], y[n : 2 * n]
-        _, vF = _free_velocities(self.times, t, len(self.system.free_times), y.dtype)
+        tF, vF = _free_velocities(self.times, t, len(self.system.free_times), y.dtype)
+        q = q.at[_free_coordinates(self.system)].set(tF)  # q_μ = t_μ(t) exactly
         v = self.system.time_velocities(q, p, vF)
         dq, dp, dz = self.system.total_differentials(q, p, v)
         return jnp.concatenate([dq, dp, dz[None]])
@@ -78,11 +83,12 @@ def _solve(field, y0, t0, t1, ts, solver, controller, max_steps):
 
     def observe(t, y):
         q, p = y[:n], y[n : 2 * n]
-        _, vF = _free_velocities(field.times, t, len(system.free_times), y.dtype)
-        return system.time_velocities(q, p, vF), system.constraints(q, p)
+        tF, vF = _free_velocities(field.times, t, len(system.free_times), y.dtype)
+        q = q.at[_free_coordinates(system)].set(tF)
+        return q, system.time_velocities(q, p, vF), system.constraints(q, p)
 
-    v, c = jax.vmap(observe)(sol.ts, sol.ys)
-    return sol.ts, sol.ys, v, c, sol.result._value, sol.stats["num_accepted_steps"]
+    q, v, c = jax.vmap(observe)(sol.ts, sol.ys)
+    return sol.ts, sol.ys, q, v, c, sol.result._value, sol.stats["num_accepted_steps"]
 
 
 def integrate_guler(
@@ -106,7 +112,7 @@ def integrate_guler(
       reference momenta); it must satisfy every constraint of the complete set;
     - `t1`, `t0`, `ts`: the time span and output times (default 101 evenly spaced);
     - `times(t)` → (f,): the user's t_μ(t) for the free singular coordinates
-      (`system.free_times`, gauge freedom); their q_μ(t₀) are set to t_μ(t₀);
+      (`system.free_times`, gauge freedom); their q_μ(t) are t_μ(t) exactly;
     - `solver` (default `diffrax.Tsit5()`), `rtol`, `atol`, `max_steps`: for diffrax.
 
     **Returns:** a `GulerTrajectory` with z(t₀) = 0.
@@ -125,7 +131,7 @@ def integrate_guler(
             raise ValueError(f"{name} is not finite: {np.asarray(v)}")
     if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
         raise ValueError(f"t1 must be finite and greater than t0, got t0={t0}, t1={t1}")
-    free = np.asarray(system.split.singular, int)[np.asarray(system.free_times, int)]
+    free = _free_coordinates(system)
     if len(free):
         if times is None:
             raise ValueError(
@@ -147,11 +153,11 @@ def integrate_guler(
     y0 = jnp.concatenate([q0, p0, jnp.zeros(1, q0.dtype)])
     solver = diffrax.Tsit5() if solver is None else solver
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
-    out_ts, ys, v, c, result, steps = _solve(
+    out_ts, ys, q, v, c, result, steps = _solve(
         _Field(system, times), y0, jnp.asarray(t0, q0.dtype), jnp.asarray(t1, q0.dtype), ts, solver,
         controller, max_steps,
     )  # fmt: skip
     return GulerTrajectory(
-        ts=out_ts, q=ys[:, :n], p=ys[:, n : 2 * n], z=ys[:, 2 * n], time_velocities=v, constraints=c,
+        ts=out_ts, q=q, p=ys[:, n : 2 * n], z=ys[:, 2 * n], time_velocities=v, constraints=c,
         result=result, num_steps=steps,
     )  # fmt: skip
