@@ -40,11 +40,11 @@ def test_landau_rank_zero_and_primary_constraints_closed_form():
     assert hr.rank == 0 and hr.nullity == 2
     split = mechanics.singular_split(s.lagrangian, q0, v0)
     assert split.singular == (0, 1) and split.regular == ()
-    phi = mechanics.primary_constraints(s.lagrangian, split)
+    phi = jax.jit(mechanics.primary_constraints(s.lagrangian, split))
     q, p = jnp.array([0.7, -1.3]), jnp.array([0.4, 2.1])
     expected = np.array([p[0] + B * q[1] / 2, p[1] - B * q[0] / 2])
     np.testing.assert_allclose(phi(q, p), expected, atol=1e-14)
-    H0 = mechanics.canonical_hamiltonian(s.lagrangian, split)
+    H0 = jax.jit(mechanics.canonical_hamiltonian(s.lagrangian, split))
     assert float(H0(q, p)) == pytest.approx(K / 2 * float(q @ q), abs=1e-14)
 
 
@@ -60,12 +60,17 @@ def test_poisson_and_dirac_brackets_landau():
     Q = lambda q_, p_: q_  # noqa: E731
     P = lambda q_, p_: p_  # noqa: E731
     np.testing.assert_allclose(mechanics.poisson_bracket(Q, P, q, p), np.eye(2), atol=1e-14)
-    C = mechanics.poisson_bracket(phi, phi, q, p)
+    C = jax.jit(lambda q_, p_: mechanics.poisson_bracket(phi, phi, q_, p_))(q, p)
     np.testing.assert_allclose(C, [[0.0, B], [-B, 0.0]], atol=1e-14)
-    xy = mechanics.dirac_bracket(lambda a, b: a[0], lambda a, b: a[1], phi, q, p)
-    assert float(xy) == pytest.approx(-1.0 / B, abs=1e-14)
     H0 = mechanics.canonical_hamiltonian(s.lagrangian, split)
-    xdot = mechanics.dirac_bracket(lambda a, b: a[0], H0, phi, q, p)
+
+    @jax.jit
+    def brackets(q_, p_):
+        x, y = (lambda a, b: a[0]), (lambda a, b: a[1])
+        return mechanics.dirac_bracket(x, y, phi, q_, p_), mechanics.dirac_bracket(x, H0, phi, q_, p_)
+
+    xy, xdot = brackets(q, p)
+    assert float(xy) == pytest.approx(-1.0 / B, abs=1e-14)
     assert float(xdot) == pytest.approx(-(K / B) * float(q[1]), abs=1e-14)
     with pytest.raises(ValueError, match="not all second class"):
         mechanics.dirac_bracket(Q, P, lambda a, b: b[:1], q, p)
@@ -88,7 +93,7 @@ def test_gauge_canonical_hamiltonian_and_independence_of_qdot_mu():
     q0, v0 = s.initial_state()
     split = mechanics.singular_split(s.lagrangian, q0, v0)
     assert split.singular == (1,) and split.automatic
-    H0 = mechanics.canonical_hamiltonian(s.lagrangian, split)
+    H0 = jax.jit(mechanics.canonical_hamiltonian(s.lagrangian, split))
     q, p = jnp.array([0.3, -0.8]), jnp.array([1.7, 0.0])
     assert float(H0(q, p)) == pytest.approx(0.5 * 1.7**2 + 1.7 * -0.8, abs=1e-14)
     for v in (-2.0, 0.5, 3.0):
@@ -125,7 +130,8 @@ def test_gauge_analysis(gauge):
     assert g.classes.classes == ("first", "first") and g.classes.rank == 0
     assert g.free_times == (0,) and g.fixed_times == ()
     q, p = jnp.array([0.2, 0.5]), jnp.array([0.3, 0.0])
-    grad = np.asarray(jax.jacfwd(lambda x: g.constraints(x[:2], x[2:]))(jnp.concatenate([q, p])))[1]
+    jac = jax.jit(jax.jacfwd(lambda x: g.constraints(x[:2], x[2:])))
+    grad = np.asarray(jac(jnp.concatenate([q, p])))[1]
     grad = grad / np.linalg.norm(grad)
     np.testing.assert_allclose(np.abs(grad), [0.0, 0.0, 1.0, 0.0], atol=1e-9)
 

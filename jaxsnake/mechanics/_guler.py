@@ -166,10 +166,10 @@ class GulerSystem(eqx.Module):
     n: int = eqx.field(static=True)
     hessian: HessianRank
     split: SingularSplit
-    lagrangian: Callable = eqx.field(static=True)
-    hamiltonian: Callable = eqx.field(static=True)
-    primary: Callable = eqx.field(static=True)
-    constraints: Callable = eqx.field(static=True)
+    lagrangian: Callable
+    hamiltonian: Callable
+    primary: Callable
+    constraints: Callable
     generations: tuple[ConstraintGeneration, ...]
     fixed_times: tuple[int, ...] = eqx.field(static=True)
     free_times: tuple[int, ...] = eqx.field(static=True)

@@ -89,7 +89,7 @@ def hessian_rank(
         rank=rank,
         singular_values=jnp.asarray(s),
         null_space=jnp.asarray(vt[rank:].T),
-        tolerance=tol,
+        tolerance=float(tol),
         hessian=jnp.asarray(W),
     )
 
