@@ -247,14 +247,22 @@ def canonical_hamiltonian(L: Lagrangian, split: SingularSplit) -> Callable:
 def poisson_bracket(
     f: PhaseFunction, g: PhaseFunction, q: Float[Array, " n"], p: Float[Array, " n"]
 ) -> Array:
-    """{f, g} = ∂f/∂q·∂g/∂p − ∂f/∂p·∂g/∂q at (q, p), by forward-mode autodiff.
+    """{f, g} = ∂f/∂q·∂g/∂p − ∂f/∂p·∂g/∂q at (q, p), by autodiff.
 
     For vector-valued f (m,) and g (k,) the result is the (m, k) matrix of brackets
-    {fᵢ, gⱼ}; scalar f or g drop that axis.
+    {fᵢ, gⱼ}; scalar f or g drop that axis. Computed as the derivative of f along the
+    Hamiltonian vector fields X_gⱼ = (∂gⱼ/∂p, −∂gⱼ/∂q): one reverse pass of g and k forward
+    passes of f (cheaper than the full Jacobian of f when nested).
     """
-    fq, fp = jax.jacfwd(f, argnums=(0, 1))(q, p)
-    gq, gp = jax.jacfwd(g, argnums=(0, 1))(q, p)
-    return jnp.tensordot(fq, gp, axes=([-1], [-1])) - jnp.tensordot(fp, gq, axes=([-1], [-1]))
+    n = q.shape[0]
+    gq, gp = jax.jacrev(g, argnums=(0, 1))(q, p)
+    gshape = gq.shape[:-1]
+
+    def along(tq, tp):
+        return jax.jvp(f, (q, p), (tq, tp))[1]
+
+    out = jax.vmap(along)(gp.reshape(-1, n), -gq.reshape(-1, n))  # (k, *f.shape)
+    return jnp.moveaxis(out, 0, -1).reshape(out.shape[1:] + gshape)
 
 
 def dirac_bracket(
