@@ -53,7 +53,7 @@ def _free_velocities(times: Callable | None, t, nfree: int, dtype):
 
 class _Field(eqx.Module):
     system: GulerSystem
-    times: Callable | None = eqx.field(static=True)
+    times: Callable | None
 
     def __call__(self, t, y, args):
         n = self.system.n
