@@ -199,6 +199,37 @@ class GulerSystem(eqx.Module):
             v = v.at[K].set(-jnp.linalg.solve(C[np.ix_(R, K)], rhs))
         return v
 
+    def flow(
+        self, q: Float[Array, " n"], p: Float[Array, " n"], v_free: Float[Array, " f"] | None = None
+    ) -> tuple[Float[Array, " n"], Float[Array, " n"], Float[Array, ""], Float[Array, " r"]]:
+        """(dq/dt, dp/dt, dz/dt, v) in one pass: `time_velocities` and `total_differentials`
+        sharing the gradients of H₀ and H'_μ (the Hamiltonian fields X_H₀, X_H'_μ, along which
+        the constraints are differentiated for h = {φ, H₀} and C = {φ, H'_μ})."""
+        a, mu = np.asarray(self.split.regular, int), np.asarray(self.split.singular, int)
+        r = len(mu)
+        H0, (dH0q, dH0p) = jax.value_and_grad(self.hamiltonian, argnums=(0, 1))(q, p)
+        prim = self.primary(q, p)
+        dPq, dPp = jax.jacrev(self.primary, argnums=(0, 1))(q, p)
+        F = np.asarray(self.free_times, int)
+        vF = jnp.zeros(len(F), q.dtype) if v_free is None else jnp.asarray(v_free, q.dtype)
+        v = jnp.zeros(r, q.dtype).at[F].set(vF)
+        if self.fixed_times:
+            K, R = np.asarray(self.fixed_times, int), np.asarray(self.rows_fixed, int)
+            tq = jnp.concatenate([dH0p[None], dPp])
+            tp = -jnp.concatenate([dH0q[None], dPq])
+
+            def along(tq_, tp_):
+                return jax.jvp(self.constraints, (q, p), (tq_, tp_))[1][R]
+
+            d = jax.vmap(along)(tq, tp)  # (1 + r, |R|): h_R, then the columns of C_R
+            h, C = d[0], d[1:].T
+            v = v.at[K].set(-jnp.linalg.solve(C[:, K], h + C[:, F] @ vF))
+        dHq = dH0q + v @ dPq
+        dHp = dH0p + v @ dPp
+        Hmu = prim - p[mu]
+        dz = (-H0 + jnp.dot(p[a], dH0p[a])) + jnp.dot(v, -Hmu + dPp[:, a] @ p[a])
+        return dHp, -dHq, dz, v
+
     def total_differentials(
         self, q: Float[Array, " n"], p: Float[Array, " n"], v: Float[Array, " r"]
     ) -> tuple[Float[Array, " n"], Float[Array, " n"], Float[Array, ""]]:

@@ -60,8 +60,7 @@ class _Field(eqx.Module):
         q, p = y[:n], y[n : 2 * n]
         tF, vF = _free_velocities(self.times, t, len(self.system.free_times), y.dtype)
         q = q.at[_free_coordinates(self.system)].set(tF)  # q_μ = t_μ(t) exactly
-        v = self.system.time_velocities(q, p, vF)
-        dq, dp, dz = self.system.total_differentials(q, p, v)
+        dq, dp, dz, _ = self.system.flow(q, p, vF)
         return jnp.concatenate([dq, dp, dz[None]])
 
 
