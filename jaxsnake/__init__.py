@@ -90,6 +90,19 @@ from .analysis import kinematic_fields as kinematic_fields
 from .analysis import rank_by_depth as rank_by_depth
 
 # isort: split
+# --- singular Lagrangians: Dirac's constraint analysis and Güler's Hamilton–Jacobi method ---
+from .analysis import ConstraintReport as ConstraintReport
+from .analysis import analyze_constraints as analyze_constraints
+from .mechanics import GulerSystem as GulerSystem
+from .mechanics import guler_system as guler_system
+from .mechanics import hessian_rank as hessian_rank
+from .mechanics import multiplier_lagrangian as multiplier_lagrangian
+from .mechanics import poisson_bracket as poisson_bracket
+from .simulation import GulerTrajectory as GulerTrajectory
+from .simulation import integrate_guler as integrate_guler
+from .systems import SINGULAR_EXAMPLES as SINGULAR_EXAMPLES
+
+# isort: split
 # --- the persistent compilation cache ---
 from . import _cache as _cache
 from ._cache import default_cache_dir as default_cache_dir

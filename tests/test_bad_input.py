@@ -443,6 +443,7 @@ FAST = ["--t1", "1", "--dt", "0.01", "--frames", "1", "--boards", "1", "--quiet"
 COMMANDS = {
     "simulate": ["simulate", *FAST],
     "thesis": ["thesis", "--no-progress", "--no-figures", "--t1", "0.1", "--num-points", "3"],
+    "constraints": ["constraints", "--system", "landau", "--simulate", "--t1", "0.1"],
     "optimize": [
         "optimize",
         "--task",
@@ -526,8 +527,10 @@ def no_computation(monkeypatch):
         raise AssertionError("computed before --out was checked")
 
     monkeypatch.setattr(js, "simulate", computed)
+    monkeypatch.setattr(js.simulation, "simulate", computed)  # what the CLI imports
     monkeypatch.setattr(cli_thesis, "reproduce_thesis", computed)
     monkeypatch.setattr(opt, "task_problem", computed)
+    monkeypatch.setattr(js.analysis, "analyze_constraints", computed)
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))

@@ -24,7 +24,7 @@ import traceback
 from ._output import check_folder as check_folder
 
 # Command modules, in the order `jaxsnake --help` lists them.
-COMMANDS = ("thesis", "simulate", "optimize", "bench")
+COMMANDS = ("thesis", "simulate", "optimize", "bench", "constraints")
 """The command modules (`jaxsnake/cli/_NAME.py`), in the order `jaxsnake --help` lists them."""
 
 EXIT_SUCCESS = 0

@@ -115,3 +115,23 @@ def lagrange_dalembert(
         M = check_regular(M, "the mass matrix ∂²L/∂q̇²", check)
         return (jnp.linalg.solve if solve is None else solve)(M, f), jnp.zeros(0, q.dtype)
     return saddle_point_solve(M, f, jnp.concatenate(rows), jnp.concatenate(rhs), check=check, solve=solve)
+
+
+def multiplier_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int) -> Lagrangian:
+    """L_μ = L + Σₐ μₐ ωᵃ(q)·q̇ on the coordinates (q, μ) of length n + k: the multipliers as
+    coordinates *without* derivatives, the form of the thesis's variational disk (1.26).
+
+    Its Hessian (1.78) has rank n of n + k (no μ̇ appears), p_μ ≈ 0 are its primary
+    constraints, and the integrability conditions of the Hamilton–Jacobi method give back
+    W q̇ = 0 as secondary constraints (`guler_system`). Its q-equations are those of L₁
+    (`extended_lagrangian`) with μ = λ̇ and W q̇ = 0 (the vakonomic equations).
+
+    **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`; `n` the number
+    of physical coordinates.
+    """
+
+    def L_mu(Q, Qdot):
+        q, qdot, mu = Q[:n], Qdot[:n], Q[n:]
+        return L(q, qdot) + jnp.dot(mu, constraint_forms(q) @ qdot)
+
+    return L_mu

@@ -12,7 +12,9 @@ What lives where (one concept a file):
 - `_pool.py`: the lane pool that integrates a batch (its state typed modules);
 - `_batch.py`: `simulate_batch` (chunks, sharding over devices and hosts);
 - `_trajectory.py`: the `Trajectory` result and its assembly from the saved states;
-- `_solvers.py`: `UnrolledRungeKutta` and the first step of an adaptive integration.
+- `_solvers.py`: `UnrolledRungeKutta` and the first step of an adaptive integration;
+- `_hamilton_jacobi.py`: `integrate_guler`, the total differential equations of Güler's
+  Hamilton–Jacobi method (singular Lagrangians, thesis §1.9) along t.
 
 Knows mechanics, systems and inputs; nothing of optimisation or plotting.
 """
@@ -25,6 +27,8 @@ from ._dynamics import model_dimension as model_dimension
 from ._dynamics import model_lagrangian as model_lagrangian
 from ._dynamics import singularity_indicators as singularity_indicators
 from ._dynamics import system_matrix as system_matrix
+from ._hamilton_jacobi import GulerTrajectory as GulerTrajectory
+from ._hamilton_jacobi import integrate_guler as integrate_guler
 from ._options import SimulationOptions as SimulationOptions
 from ._pool import integrate_pool as integrate_pool
 from ._problem import SimulationProblem as SimulationProblem
