@@ -175,6 +175,7 @@ def test_enable_in_process_rejects_bad_paths_without_touching_jax(tmp_path, monk
     uncached)."""
     import jax
 
+    monkeypatch.delenv("JAXSNAKE_CACHE_DIR", raising=False)
     before = jax.config.jax_compilation_cache_dir
     blocker = tmp_path / "f"
     blocker.write_text("x")

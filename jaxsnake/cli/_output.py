@@ -145,6 +145,8 @@ class OutputDir:
     (inside the staging folder), `out.dest / name` its final path."""
 
     def __init__(self, dest: Path, command: str, argv, force: bool):
+        self.interrupts: list[int] = []  # SIGINTs seen while open (one may be swallowed)
+        self.previous_handler = None
         self.dest = dest
         self.command = command
         self.argv = list(argv) if argv is not None else None
@@ -205,9 +207,22 @@ class OutputDir:
         return self.staging / name
 
     def __enter__(self) -> "OutputDir":
+        # Record every SIGINT before raising it: a KeyboardInterrupt raised inside a
+        # callback that Python ignores exceptions of (e.g. JAX's gc callback) is lost, and
+        # then commit() still refuses to swap in the new output.
+        if threading.current_thread() is threading.main_thread():
+
+            def interrupted(signum, frame):
+                self.interrupts.append(signum)
+                raise KeyboardInterrupt
+
+            self.previous_handler = signal.signal(signal.SIGINT, interrupted)
         return self
 
     def __exit__(self, kind, err, tb):
+        if self.previous_handler is not None:
+            signal.signal(signal.SIGINT, self.previous_handler)
+            self.previous_handler = None
         if self.committed:
             if kind is not None and issubclass(kind, KeyboardInterrupt):
                 raise KeyboardInterrupt(f"--out {self.dest} holds the complete new output") from None
@@ -237,6 +252,8 @@ class OutputDir:
 
         if self.staging is None or self.committed:
             raise RuntimeError("commit() once, on an open output folder")
+        if self.interrupts:  # an interrupt that was swallowed on its way up
+            raise KeyboardInterrupt
         names = sorted(p.name for p in self.staging.iterdir() if p.is_file())
         files = {name: file_digest(self.staging / name) for name in names}
         manifest = {
