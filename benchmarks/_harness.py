@@ -34,6 +34,9 @@ def report(name: str, rows: list[dict], as_json: bool) -> None:
         return
     print(f"== {name}")
     for row in rows:
+        if "note" in row:
+            print(f"   note: {row['note']}")
+            continue
         if "value" not in row:
             print(f"   {json.dumps(row.get('info', row))}")
             continue

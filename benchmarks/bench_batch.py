@@ -26,6 +26,8 @@ if "jax" not in sys.modules:
 import argparse  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 
@@ -34,6 +36,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _harness import report, timed  # noqa: E402
+from _references import missing, numpy_rhs  # noqa: E402
 
 import jaxsnake as js  # noqa: E402
 
@@ -43,45 +46,6 @@ T1, NUM_OUT, TOL, MAX_STEPS = 10.0, 101, 1e-8, 16384
 
 class _TooManySteps(Exception):
     pass
-
-
-def numpy_rhs(y):
-    """y' for y = (q, q̇) of L₁ (2.8): M q̈ = f with M = (2.27) and the hand-derived
-    f = ∂L₁/∂q − (d/dt M) q̇ (a = θ + φ, b = θ − φ):
-    f_x = cos a ȧ λ̇₁ + cos b ḃ λ̇₂,  f_y = sin a ȧ λ̇₁ + sin b ḃ λ̇₂,
-    f_θ = −λ̇₁(cos a ẋ + sin a ẏ) − λ̇₂(cos b ẋ + sin b ẏ) − r sin φ φ̇ (λ̇₁ − λ̇₂),  f_ψ = 0,
-    f_φ = λ̇₁(−cos a ẋ − sin a ẏ + r sin φ θ̇) + λ̇₂(cos b ẋ + sin b ẏ − r sin φ θ̇)  (2.20),
-    f_λ₁ = ȧ(cos a ẋ + sin a ẏ) − r sin φ φ̇ θ̇,  f_λ₂ = ḃ(cos b ẋ + sin b ẏ) + r sin φ φ̇ θ̇."""
-    th, ph = y[2], y[4]
-    xd, yd, thd, _, phd, l1d, l2d = y[7:]
-    a, b = th + ph, th - ph
-    sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
-    sp, cp = np.sin(ph), np.cos(ph)
-    m, r, J0, J1 = M_, R_, J0_, J1_
-    M = np.array(
-        [
-            [m, 0, 0, 0, 0, -sa, -sb],
-            [0, m, 0, 0, 0, ca, cb],
-            [0, 0, m * r * r, J0, 0, -r * cp, r * cp],
-            [0, 0, J0, J0, 0, 0, 0],
-            [0, 0, 0, 0, 2 * J1, 0, 0],
-            [-sa, ca, -r * cp, 0, 0, 0, 0],
-            [-sb, cb, r * cp, 0, 0, 0, 0],
-        ]
-    )
-    ad, bd = thd + phd, thd - phd
-    f = np.array(
-        [
-            ca * ad * l1d + cb * bd * l2d,
-            sa * ad * l1d + sb * bd * l2d,
-            -l1d * (ca * xd + sa * yd) - l2d * (cb * xd + sb * yd) - r * sp * phd * (l1d - l2d),
-            0.0,
-            l1d * (-ca * xd - sa * yd + r * sp * thd) + l2d * (cb * xd + sb * yd - r * sp * thd),
-            ad * (ca * xd + sa * yd) - r * sp * phd * thd,
-            bd * (cb * xd + sb * yd) + r * sp * phd * thd,
-        ]
-    )
-    return np.concatenate([y[7:], np.linalg.solve(M, f)])
 
 
 def scipy_trajectory(y0, ts):
@@ -103,14 +67,55 @@ def scipy_trajectory(y0, ts):
     return sol.y.T, sol.nfev
 
 
-def initial_conditions(n: int, seed: int = 0):
+def initial_conditions(n: int, seed: int = 0, away: bool = False):
+    """The benchmark's conditions, or (`away`) a second set with |φ(0)| ~ U[0.15, 0.4]
+    (random sign), kept away from 0, and the same p₅(0)."""
     params = js.SnakeboardParams.thesis()
     rng = np.random.default_rng(seed)
     phi = rng.uniform(-0.4, 0.4, n)
+    if away:
+        phi = np.sign(phi) * rng.uniform(0.15, 0.4, n)
     p5 = rng.normal(0.0, 0.3, n)
     states = jax.jit(jax.vmap(lambda a, b: js.initial_state_from_momenta(params, phi=a, phidot=b)[:2]))
     q0, qdot0 = states(jnp.asarray(phi), jnp.asarray(p5 / (2 * J1_)))
     return params, np.asarray(q0), np.asarray(qdot0)
+
+
+def cyrk_references(sets, ts) -> dict | str:
+    """The CyRK loops of `_references.py` on each set of initial states (rows of (q, q̇)),
+    in a process of their own, or why they could not run."""
+    why = missing()
+    if why:
+        return why
+    here = os.path.dirname(os.path.abspath(__file__))
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
+        np.savez(src, ts=np.asarray(ts), num_sets=len(sets), **{f"y0_{k}": y for k, y in enumerate(sets)})
+        proc = subprocess.run(
+            [sys.executable, os.path.join(here, "_references.py"), src, dst], capture_output=True, text=True
+        )
+        if proc.returncode != 0:
+            return f"the CyRK references failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}"
+        with np.load(dst) as out:
+            return {k: out[k] for k in out.files}
+
+
+REFERENCES = (
+    ("user", "CyRK loop, user rhs", "CyRK DOP853 prange, njit numpy_rhs (np.linalg.solve)"),
+    ("hand", "CyRK loop, hand rhs", "CyRK DOP853 prange, closed-form Schur rhs"),
+)
+
+
+def status_counts(traj) -> dict:
+    return {js.STATUS_NAMES[i]: int(c) for i, c in enumerate(np.bincount(np.asarray(traj.status))) if c}
+
+
+def end_difference(q_ref, ok_ref, traj) -> tuple[float, int]:
+    """max |q_ref(10) − q_jaxsnake(10)| over the conditions both ran to t1, and how many."""
+    both = np.asarray(ok_ref) & (np.asarray(traj.status) == 0)
+    if not both.any():
+        return float("nan"), 0
+    return float(np.max(np.abs(q_ref[both, -1, :7] - np.asarray(traj.q)[both, -1]))), int(both.sum())
 
 
 def run(
@@ -133,7 +138,7 @@ def run(
     ndev = len(jax.devices())
     rows = []
 
-    def batch(devices=None, **extra):
+    def batch(devices=None, q0=q0, qdot0=qdot0, **extra):
         return js.simulate_batch(
             params,
             q0,
@@ -153,6 +158,8 @@ def run(
     _, t_batch_1dev = timed(lambda: batch(devices=jax.devices()[:1]))
     _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
     _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
+    _, q0_b, qdot0_b = initial_conditions(n, seed=1, away=True)
+    traj_b, t_batch_b = timed(lambda: batch(q0=q0_b, qdot0=qdot0_b))
     status = np.bincount(np.asarray(traj.status), minlength=5)
     steps = np.asarray(traj.num_steps)
 
@@ -167,6 +174,48 @@ def run(
     ends = [e for e in ends if np.isfinite(e)]
     end_median = float(np.median(ends)) if ends else float("nan")
     end_max = float(np.max(ends)) if ends else float("nan")
+
+    # The compiled CPU references: CyRK's DOP853 in a numba.prange, in their own process
+    sets = [np.concatenate([q0, qdot0], axis=1), np.concatenate([q0_b, qdot0_b], axis=1)]
+    refs = cyrk_references(sets, ts)
+    ref_rows, ref_info = [], {}
+    if isinstance(refs, str):
+        print(refs, file=sys.stderr)
+        ref_rows.append(dict(figure="note", note=refs))
+    else:
+        threads, cost = int(refs["threads"]), float(refs["hand_cost"])
+        ref_info = dict(
+            threads=threads,
+            rhs_cost_us=dict(user=1e6 * float(refs["user_cost"]), hand=1e6 * cost),
+        )
+        for k, (label, tr, tb) in enumerate(
+            [("bench ICs", traj, t_batch), ("phi away from 0", traj_b, t_batch_b)]
+        ):
+            thr_k = n / tb
+            for name, what, how in REFERENCES:
+                sec = float(refs[f"{name}_{k}_seconds"])
+                diff, count = end_difference(refs[f"{name}_{k}_ys"], refs[f"{name}_{k}_ok"], tr)
+                ref_rows += [
+                    dict(figure=f"batch vs {what} ({label})", value=thr_k, unit="traj/s", reference=n / sec,
+                         reference_name=f"{how}, {threads} threads", better="higher"),
+                    dict(figure=f"end-state max|q_{name} - q_jaxsnake| ({label})", value=diff, unit="",
+                         reference=None, reference_name=f"over {count} trajectories", better="lower"),
+                ]  # fmt: skip
+            evals = int(refs[f"hand_{k}_evals"].sum())
+            limit = n / (evals * cost / threads)
+            ref_rows.append(
+                dict(figure=f"batch vs limit, evals x hand rhs cost ({label})", value=thr_k,
+                     unit="traj/s", reference=limit,
+                     reference_name=f"{evals} evals x {1e6 * cost:.3g} us / {threads} cores", better="higher")
+            )  # fmt: skip
+            ref_info[label] = dict(
+                jaxsnake_steps=int(np.asarray(tr.num_steps).sum()),
+                jaxsnake_status=status_counts(tr),
+                cyrk_evals={m: int(refs[f"{m}_{k}_evals"].sum()) for m in ("user", "hand")},
+                cyrk_failed={m: int((~refs[f"{m}_{k}_ok"]).sum()) for m in ("user", "hand")},
+                # core time per DOP853 step (12 evaluations) of the hand-coded loop
+                hand_step_us=1e6 * float(refs[f"hand_{k}_seconds"]) * threads / (evals / 12),
+            )  # fmt: skip
 
     # One trajectory after compilation: `simulate`, and a batch of one.
     # what `simulate` of one board costs with the stock Dopri8 (the unrolled stages pay
@@ -200,6 +249,7 @@ def run(
         dict(figure="end-state difference, max", value=end_max, unit="", reference=None, reference_name="",
              better="lower"),
     ]  # fmt: skip
+    rows += ref_rows
     info = dict(
         machine=machine,
         status={js.STATUS_NAMES[i]: int(c) for i, c in enumerate(status) if c},
@@ -215,6 +265,7 @@ def run(
         chunk_size=chunk_size,
         lanes=lanes,
         solver="UnrolledRungeKutta(Dopri8), linear_solver='schur', cost_hint='speed', pool of lanes",
+        references=ref_info,
     )
     for row in rows:
         row["benchmark"] = "batch"

@@ -5,11 +5,13 @@ A benchmark is a script `benchmarks/bench_<name>.py`. Run with `--json` (and
 `--quick` for small settings) it prints, as its last line, a JSON list of rows
 `{"figure", "value", "unit", "reference", "reference_name", "better"}` (`better` is
 "higher" or "lower"; `reference` may be null) and optionally `{"figure": "info",
-"info": {...}}`. A script without a `--json` option is run plainly and its output shown
+"info": {...}}` and `{"figure": "note", "note": "..."}` (printed as it is, e.g. that a
+reference could not run). A script without a `--json` option is run plainly and its output shown
 as it is. Each script runs in its own process, so it can set up its devices (e.g.
 XLA_FLAGS) before JAX starts.
 """
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -61,15 +63,19 @@ def format_rows(name: str, rows: list[dict]) -> str:
         f"{'figure':58s} {'value':>12s} {'reference':>12s} {'ratio':>9s}  reference is [unit]",
     ]
     for row in rows:
+        if "note" in row:
+            lines.append(f"   note: {row['note']}")
+            continue
         if "value" not in row:
             lines.append("   " + json.dumps(row.get("info", row)))
             continue
         ref = row.get("reference")
         r = ratio(row)
+        value_s = "n/a" if row["value"] is None else f"{row['value']:12.4g}"
         ref_s = "" if ref is None else f"{ref:12.4g}"
         ratio_s = "" if r is None else f"{r:8.1f}x"
         lines.append(
-            f"{row['figure'][:58]:58s} {row['value']:12.4g} {ref_s:>12s} {ratio_s:>9s}  "
+            f"{row['figure'][:58]:58s} {value_s:>12s} {ref_s:>12s} {ratio_s:>9s}  "
             f"{row.get('reference_name', '')} [{row.get('unit', '')}]"
         )
     return "\n".join(lines)
@@ -86,6 +92,9 @@ def run(args) -> int:
         raise ValueError(f"unknown benchmark {unknown[0]!r}; available: {', '.join(scripts) or 'none'}")
     if not scripts:
         raise ValueError(f"no bench_*.py scripts in {args.dir or default_dir()}")
+    if not (importlib.util.find_spec("numba") and importlib.util.find_spec("CyRK")):
+        print("note: numba and CyRK are not installed; the benchmarks skip their CyRK references "
+              "(pip install '.[bench]')")  # fmt: skip
     failed = 0
     for name in args.names or list(scripts):
         # Scripts that know `--json` give rows for the table; others print their own report.
