@@ -47,14 +47,15 @@ def _memory(fn, *args):
         return -1
 
 
-def gradient_cost(problem):
+def gradient_cost(problem, rounds=15, repeat=5):
     """Times of x(4π) (forward), value+gradient (reverse mode) and value+jacfwd (forward mode)
     at a = (1.2, 0.6, 0.3), side by side.
 
     The problem with `UnrolledRungeKutta()` (Tsit5, stages unrolled) is compared against the
     same problem with diffrax's own `diffrax.Tsit5()` (`GaitProblem`'s default: the same
     method and steps, stages in a while loop): each ratio divides by the faster of the two
-    forward simulations, so a slower forward reference cannot flatter it."""
+    forward simulations, so a slower forward reference cannot flatter it. `rounds` and
+    `repeat` as in `_interleaved_medians`."""
     stock = dataclasses.replace(problem, solver=diffrax.Tsit5())
     problem = dataclasses.replace(problem, solver=js.UnrolledRungeKutta())
 
@@ -77,6 +78,8 @@ def gradient_cost(problem):
             jacfwd=jax.jit(value_and_jacfwd),
         ),
         a,
+        rounds=rounds,
+        repeat=repeat,
     )
     reference = min(t["forward"], t["forward_stock"])
     return dict(
