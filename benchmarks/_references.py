@@ -24,6 +24,7 @@ import numpy as np
 
 M_, R_, J0_, J1_ = 3.0, 0.5, 1.0, 1.0  # (2.25)
 T1, TOL = 10.0, 1e-8
+MAX_STEPS = 16384  # as bench_batch's (diffrax's max_steps): a loop stops there too
 MISSING = "numba and CyRK are not installed: the CyRK reference rows are skipped (pip install '.[bench]')"
 
 
@@ -145,7 +146,7 @@ def build():
         def solve(diffeq, y0, ts, count):
             return nbsolve_ivp(
                 diffeq, (ts[0], ts[-1]), y0, args=(count,), rtol=TOL, atol=TOL, rk_method=2, t_eval=ts,
-                warnings=False,
+                max_num_steps=MAX_STEPS, warnings=False,
             )  # fmt: skip
 
     else:
@@ -153,8 +154,9 @@ def build():
         @numba.njit
         def solve(diffeq, y0, ts, count):
             return nbsolve_ivp(
-                diffeq, (ts[0], ts[-1]), y0, args=(count,), rtol=TOL, atol=TOL, rk_method=2, t_eval=ts
-            )
+                diffeq, (ts[0], ts[-1]), y0, args=(count,), rtol=TOL, atol=TOL, rk_method=2, t_eval=ts,
+                max_num_steps=MAX_STEPS,
+            )  # fmt: skip
 
     loops = {}
     for name, f in rhs.items():
