@@ -1,6 +1,7 @@
 """The references of `benchmarks/bench_batch.py`: the hand-coded right-hand side of the
 CyRK loop against the library's equations of motion."""
 
+import functools
 import importlib.util
 import sys
 from pathlib import Path
@@ -20,15 +21,19 @@ import _references  # noqa: E402
 sys.path.remove(str(BENCHMARKS))
 
 
+@functools.cache
+def _library_rhs():
+    board = js.Snakeboard(js.SnakeboardParams.thesis())
+    return jax.jit(lambda y: Dynamics("extended", "lagrangian")(0.0, y, (board, None, jnp.asarray(0.0))))
+
+
 def _library_and_states(num=20, seed=3):
     """jaxsnake's right-hand side (extended model, LU solve) of the thesis board (2.25) at
-    random states (|φ| < 1.2, away from the singular φ = ±π/2 and ±π/3), and the states."""
+    random states (|φ| < 0.9, away from the singular φ = ±π/3 and ±π/2), and the states."""
     rng = np.random.default_rng(seed)
     ys = rng.normal(size=(num, 14)) * 0.8
     ys[:, 4] = rng.uniform(-0.9, 0.9, num)
-    board = js.Snakeboard(js.SnakeboardParams.thesis())
-    rhs = jax.jit(lambda y: Dynamics("extended", "lagrangian")(0.0, y, (board, None, jnp.asarray(0.0))))
-    return ys, [np.asarray(rhs(jnp.asarray(y))) for y in ys]
+    return ys, [np.asarray(_library_rhs()(jnp.asarray(y))) for y in ys]
 
 
 def test_hand_coded_rhs_is_the_library_s_equations_of_motion():
