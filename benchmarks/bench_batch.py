@@ -1,4 +1,4 @@
-"""Benchmark: batch simulation of the thesis problem against a SciPy loop.
+"""Benchmark: batch simulation of the thesis problem against a SciPy loop and compiled CyRK loops.
 
 Problem (issue 4): the thesis example (2.25) (c's = 1), rtol = atol = 1e-8, t ∈ [0, 10],
 101 outputs; 1024 initial conditions with φ(0) ~ U[−0.4, 0.4] and p₅(0) ~ N(0, 0.3²)
@@ -11,6 +11,12 @@ matrix (2.27), with the velocity terms of the Euler–Lagrange equations of L₁
 derived by hand below (independently of the library's autodiff). SciPy runs the whole
 loop (with `--quick`: every 8th of 256 conditions, scaled); both sides are capped at the
 same number of steps (diffrax's `max_steps`; for SciPy 6 right-hand sides per step).
+
+Compiled references (issue 10, `_references.py`, in a process of their own; needs the
+`bench` extra, numba and CyRK, else a note row): CyRK's numba DOP853 in a `numba.prange`,
+with `numpy_rhs` under `@njit` and with a closed-form Schur right-hand side, on these
+conditions and on a second set with |φ(0)| ∈ [0.15, 0.4]; the limit row is the hand-coded
+loop's evaluations × one hand-coded evaluation's measured cost / the threads.
 
 Run: `python benchmarks/bench_batch.py` (prints a table; `--json` prints the rows as
 one JSON line for `jaxsnake bench`). It makes one host device per CPU core
