@@ -175,7 +175,7 @@ def _gradient():
     problem = tasks.task_problem()
 
     def x_final(a):
-        return problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+        return problem.simulate(tasks.drive_task_gait(a[0], a[1], a[2])).q_final[0]
 
     grad = jax.jit(jax.value_and_grad(x_final))
     a = jnp.array([1.2, 0.6, 0.3])

@@ -90,7 +90,7 @@ class Task:
 
 def drive_task(problem):
     def to_gait(v):
-        return tasks.drive_gait(v[0], v[1], v[2])
+        return tasks.drive_task_gait(v[0], v[1], v[2])
 
     return Task(
         "drive", problem, tasks.drive_objective(), to_gait, [1.0, 0.5, np.pi / 2],

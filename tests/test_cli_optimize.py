@@ -87,7 +87,7 @@ def test_init_of_the_wrong_gait_type_exits_2(drive_run, tmp_path, capsys):
 
 @eqx.filter_jit
 def _x_final(problem, a):
-    return problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+    return problem.simulate(tasks.drive_task_gait(a[0], a[1], a[2])).q_final[0]
 
 
 def _fd_projected_gradient(a, h=1e-4):
@@ -157,7 +157,7 @@ def test_iteration_limit_is_reported_and_not_converged(tmp_path, capsys):
 
 
 def _write_drive_result(path, psi_amplitude):
-    gait = tasks.drive_gait(psi_amplitude, 0.5, 0.3)
+    gait = tasks.drive_task_gait(psi_amplitude, 0.5, 0.3)
     params = tasks.task_problem(5).system.params
     opt.save_result(path, task="drive", gait=gait, params=params, model="nonholonomic", objective=0.0,
                     final_state=[0.0, 0.0, 0.0])  # fmt: skip

@@ -41,7 +41,7 @@ def test_objective_pieces_against_closed_forms(problem):
     (1, 1) is (x + y)/√2 of the final state; TargetPose is the weighted squared distance;
     TorqueEffort is numpy's trapezoid of the solved torques; sums combine linearly."""
     a, b = 1.2, 0.7
-    traj = _simulate(problem, tasks.drive_gait(a, b, 0.4))
+    traj = _simulate(problem, tasks.drive_task_gait(a, b, 0.4))
     assert traj.status_name == "success"
     np.testing.assert_allclose(float(opt.ShapeEffort()(traj)), 2 * np.pi * (a**2 + b**2), rtol=1e-12)
     x, y, theta = (float(v) for v in traj.q_final[:3])
@@ -131,7 +131,10 @@ def test_optimize_gait_rejects_bad_input(problem):
         opt.optimize_gait(problem, tasks.drive_objective(), gait, max_iters=0)
     with pytest.raises(ValueError, match="outside the bounds"):
         opt.optimize_gait(
-            problem, tasks.drive_objective(), tasks.drive_gait(2.0, 0.5, 0.0), bounds=tasks.drive_bounds()
+            problem,
+            tasks.drive_objective(),
+            tasks.drive_task_gait(2.0, 0.5, 0.0),
+            bounds=tasks.drive_bounds(),
         )
     with pytest.raises(ValueError, match="AbstractObjective"):
         opt.optimize_gait(problem, _quadratic, gait)

@@ -23,7 +23,7 @@ X_STAR_ISSUE = 8.32544  # issue 12's figure (5 digits), checked below against Sc
 
 @eqx.filter_jit
 def _x_final(problem, a):
-    return problem.simulate(tasks.drive_gait(a[0], a[1], a[2])).q_final[0]
+    return problem.simulate(tasks.drive_task_gait(a[0], a[1], a[2])).q_final[0]
 
 
 @eqx.filter_jit

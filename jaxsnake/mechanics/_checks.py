@@ -68,8 +68,11 @@ def as_float(x):
         return x
     try:
         arr = np.asarray(x)
-    except (TypeError, ValueError):  # ragged lists and the like
-        return x
+    except (TypeError, ValueError):  # a list holding tracers; ragged lists and the like
+        try:
+            return jnp.asarray(x, dtype=jnp.result_type(float))
+        except (TypeError, ValueError):
+            return x
     if arr.dtype.kind not in REAL_KINDS:
         return x
     return jnp.asarray(arr, dtype=jnp.result_type(float))

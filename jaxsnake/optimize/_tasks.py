@@ -21,7 +21,7 @@ import optax
 from jaxtyping import Array, Float
 
 from ..inputs import FourierGait, SinusoidalGait
-from ..systems import SnakeboardParams
+from ..systems import SnakeboardParams, drive_gait
 from ._bounds import Box
 from ._objectives import Displacement, ShapeEffort, TargetPose
 from ._optimize import OptimizationResult, optimize_gait, optimize_gait_constrained
@@ -66,19 +66,16 @@ def task_problem(
 # --- drive ---
 
 
-def drive_gait(a_psi, a_phi, delta) -> SinusoidalGait:
-    """ψ = a_ψ sin t, φ = a_φ sin(t + δ)."""
-    return SinusoidalGait(
-        jnp.stack([jnp.asarray(a_psi, float), jnp.asarray(a_phi, float)]),
-        jnp.ones(2),
-        jnp.stack([jnp.zeros(()), jnp.asarray(delta, float)]),
-    )
+def drive_task_gait(a_psi, a_phi, delta) -> SinusoidalGait:
+    """The drive task's gait of parameters (a_ψ, a_φ, δ): the snakeboard's `drive_gait`
+    at ω = 1, ψ = a_ψ sin t, φ = a_φ sin(t + δ)."""
+    return drive_gait(a_psi, a_phi, omega=1.0, phase=delta)
 
 
 def drive_initial_gait() -> SinusoidalGait:
     """The start of the drive search: the `jaxsnake.drive_gait()` preset (a_ψ = 1,
     a_φ = 0.5, δ = π/2), which drives the board backwards (x(4π) ≈ −0.44)."""
-    return drive_gait(1.0, 0.5, np.pi / 2)
+    return drive_task_gait(1.0, 0.5, np.pi / 2)
 
 
 def drive_trainable() -> SinusoidalGait:
@@ -107,7 +104,9 @@ def drive_starts(n: int, seed: int = 0, first=None) -> list[SinusoidalGait]:
     starts = [drive_initial_gait() if first is None else first]
     for _ in range(n - 1):
         starts.append(
-            drive_gait(rng.uniform(lo_psi, hi_psi), rng.uniform(lo_phi, hi_phi), rng.uniform(-np.pi, np.pi))
+            drive_task_gait(
+                rng.uniform(lo_psi, hi_psi), rng.uniform(lo_phi, hi_phi), rng.uniform(-np.pi, np.pi)
+            )
         )
     return starts
 
@@ -182,7 +181,7 @@ def drive_grid_search(
 
 @eqx.filter_jit
 def _drive_x(problem, params):
-    return jax.vmap(lambda a: problem.simulate(drive_gait(a[0], a[1], a[2])).q_final[0])(params)
+    return jax.vmap(lambda a: problem.simulate(drive_task_gait(a[0], a[1], a[2])).q_final[0])(params)
 
 
 # --- park ---
