@@ -41,6 +41,8 @@ from ._singular import (
 
 # Generations of constraints tried before giving up (primary = generation 1).
 MAX_GENERATIONS = 8
+"""The default bound on the generations of constraints `guler_system` derives before it
+raises `ValueError` (the iteration did not close)."""
 # Step (relative to 1 + |x|) of the central differences for the gradients of the conditions,
 # and the relative rank tolerance used with those gradients (their error is about 1e-10).
 FD_STEP = 1e-5
