@@ -1,5 +1,12 @@
 """notebooks/04_hamilton_jacobi.ipynb: executed with nbclient; the numbers it computes are read
-back and checked against independent oracles."""
+back and checked against independent oracles.
+
+Slow (about 4 minutes on the 2-core machine, most of it compiling the nested derivatives of
+the four analyses again in a kernel of its own): every oracle it asserts is also asserted in
+the default run, on the same examples, by tests/test_hamilton_jacobi.py and
+tests/test_singular.py (Landau circle and Dirac bracket, gauge quadrature, the disk's μ₁ and
+(1.34), snakeboard-mu against the extended model, L₁'s ranks at 60° and 90°).
+"""
 
 import numpy as np
 import pytest
@@ -13,6 +20,7 @@ def results(tmp_path_factory):
     return notebook_results(execute_notebook(NOTEBOOK, tmp_path_factory.mktemp("nb04")))
 
 
+@pytest.mark.slow
 def test_notebook_numbers(results):
     """Oracles: the Landau circle at rate k/B (≤ 1e-10) and the hand-derived Dirac bracket
     {x, y}* = −1/B (≤ 1e-12); the gauge quadrature q₁ = 1 − cos t (≤ 1e-10); the disk's
