@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ._output import OutputDir
+from ._output import OutputDir, add_output_arguments
 
 SYSTEM_NAMES = ("snakeboard-mu", "disk-mu", "landau", "gauge")
 
@@ -31,14 +31,7 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--system", required=True, choices=SYSTEM_NAMES, help="the example system")
     p.add_argument("--json", action="store_true", help="print the report as JSON instead of text")
-    p.add_argument("--out", default=None, help="output directory for analysis.json (and trajectory.csv)")
-    p.add_argument(
-        "--force",
-        "--overwrite",
-        dest="force",
-        action="store_true",
-        help="write into a non-empty folder that holds other files (they are kept)",
-    )
+    add_output_arguments(p, "output directory for analysis.json (and trajectory.csv)", required=False)
     p.add_argument("--simulate", action="store_true", help="integrate the complete system")
     p.add_argument("--t1", type=float, default=None, help="end time [s] (with --simulate)")
     p.add_argument("--dt", type=float, default=0.02, help="CSV row spacing [s] (default 0.02)")

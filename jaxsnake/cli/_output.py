@@ -50,9 +50,10 @@ FORMAT = "jaxsnake-output/1"
 STAGING_PREFIX = ".jaxsnake-partial-"
 
 
-def add_output_arguments(parser, help: str = "output directory") -> None:
-    """`--out DIR` (required) and `--force`/`--overwrite`."""
-    parser.add_argument("--out", required=True, help=help)
+def add_output_arguments(parser, help: str = "output directory", required: bool = True) -> None:
+    """`--out DIR` (required unless `required=False`, then default `None`) and
+    `--force`/`--overwrite`."""
+    parser.add_argument("--out", required=required, default=None, help=help)
     parser.add_argument(
         "--force",
         "--overwrite",
