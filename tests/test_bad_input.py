@@ -593,6 +593,34 @@ def test_a_failed_or_interrupted_run_leaves_the_previous_state(tmp_path, failure
     assert snapshot(d) == before and (d.exists() == previous)
 
 
+def test_a_swallowed_sigint_is_silent_and_still_refuses_the_commit(tmp_path, monkeypatch):
+    """Oracle: a SIGINT whose KeyboardInterrupt Python swallows (raised inside `__del__`,
+    as JAX's gc callback does on CI) prints nothing, and the commit still refuses: the
+    folder keeps its earlier bytes and the one "left as it was" interrupt surfaces."""
+    d = tmp_path / "d"
+    fake_run(d, "thesis", {"a.csv": "old"})
+    before = snapshot(d)
+    swallowed = []
+
+    class Collected:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            swallowed.append(sum(range(1000)))  # the handler runs here, inside __del__
+
+    reported = []  # what Python would print as "Exception ignored in ..."
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: reported.append(info.exc_type))
+    hook = sys.unraisablehook
+    args = argparse.Namespace(out=str(d), force=False, argv=None)
+    with pytest.raises(KeyboardInterrupt, match="was left as it was"):
+        with output.OutputDir.open(args, "thesis") as out:
+            (out / "a.csv").write_text("new")
+            Collected()  # dropped at once: __del__ runs, its interrupt is swallowed
+            assert out.interrupts == [signal.SIGINT] and swallowed == []
+            out.commit()
+    assert reported == [] and sys.unraisablehook is hook
+    assert snapshot(d) == before
+
+
 def test_sigint_during_the_swap_is_held_until_it_is_complete(tmp_path, monkeypatch):
     """Oracle: a SIGINT that arrives while files are being moved into place is held: the
     folder ends with the complete new output (manifest matching), then the interrupt

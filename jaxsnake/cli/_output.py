@@ -41,6 +41,7 @@ import json
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -148,6 +149,7 @@ class OutputDir:
     def __init__(self, dest: Path, command: str, argv, force: bool):
         self.interrupts: list[int] = []  # SIGINTs seen while open (one may be swallowed)
         self.previous_handler = None
+        self.previous_hook = None
         self.dest = dest
         self.command = command
         self.argv = list(argv) if argv is not None else None
@@ -217,12 +219,22 @@ class OutputDir:
                 self.interrupts.append(signum)
                 raise KeyboardInterrupt
 
+            def unraisable(info):
+                # The swallowed interrupt is recorded above; Python's "Exception ignored"
+                # report of it would break the one-line message.
+                if not isinstance(info.exc_value, KeyboardInterrupt):
+                    previous_hook(info)
+
+            previous_hook = sys.unraisablehook
+            self.previous_hook = previous_hook
+            sys.unraisablehook = unraisable
             self.previous_handler = signal.signal(signal.SIGINT, interrupted)
         return self
 
     def __exit__(self, kind, err, tb):
         if self.previous_handler is not None:
             signal.signal(signal.SIGINT, self.previous_handler)
+            sys.unraisablehook = self.previous_hook
             self.previous_handler = None
         if self.committed:
             if kind is not None and issubclass(kind, KeyboardInterrupt):
