@@ -65,6 +65,12 @@ class _Field(eqx.Module):
 
 
 @eqx.filter_jit
+def _constraints(system, q, p):
+    # One compiled call: eagerly, the nested derivatives compile some 400 kernels (15 s).
+    return system.constraints(q, p)
+
+
+@eqx.filter_jit
 def _solve(field, y0, t0, t1, ts, solver, controller, max_steps):
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -141,8 +147,8 @@ def integrate_guler(
         if shape != (len(free),):
             raise ValueError(f"times(t) must return {len(free)} values, got shape {shape}")
         q0 = q0.at[free].set(jnp.atleast_1d(times(jnp.asarray(t0, q0.dtype))))
-    residual = np.asarray(system.constraints(q0, p0))
-    scale = 1.0 + float(jnp.max(jnp.abs(jnp.concatenate([q0, p0]))))
+    residual = np.asarray(_constraints(system, q0, p0))
+    scale = 1.0 + float(np.max(np.abs(np.concatenate([np.asarray(q0), np.asarray(p0)]))))
     if residual.size and np.max(np.abs(residual)) > INITIAL_RESIDUAL_TOLERANCE * scale:
         raise ValueError(
             f"the initial state violates the constraints (largest |constraint| = "
