@@ -203,3 +203,34 @@ def test_a_cache_set_through_jax_is_kept(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == str(tmp_path / "jax-own")
     assert _files_under(tmp_path / "xdg") == []
+
+
+def _host_callbacks(lowered) -> int:
+    return lowered.as_text().count("cpu_callback")
+
+
+def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_given():
+    """Oracle: the lowered program's text. `simulate` with concrete t1/ts called inside the
+    caller's `jax.jit` on a traced torque (as an optimiser's loss is) compiles without
+    diffrax's host-callback checks, which keep an executable out of the cache; with traced
+    times they stay. The result equals the eager call bit for bit, and the time checks
+    still run there: decreasing concrete ts raise at trace time."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxsnake as js
+
+    disk, state = js.RollingDisk(), jnp.zeros(4)
+
+    def final(tau, t1=1.0, ts=None):
+        torque = js.Torque(js.ConstantSignal(jnp.stack([0.0 * tau, tau])))
+        return js.simulate(disk, state, state, control=torque, t1=t1, ts=ts, model="nonholonomic").q_final
+
+    ts = jnp.linspace(0.0, 1.0, 5)  # concrete: made outside the trace
+    given = jax.jit(lambda tau: final(tau, ts=ts)).lower(0.3)
+    traced = jax.jit(lambda tau, t1: final(tau, t1=t1)).lower(0.3, 1.0)
+    assert _host_callbacks(given) == 0
+    assert _host_callbacks(traced) > 0
+    np.testing.assert_array_equal(given.compile()(0.3), final(0.3, ts=ts))
+    with pytest.raises(ValueError, match="strictly increasing"):
+        jax.jit(lambda tau: final(tau, ts=np.array([0.0, 0.5, 0.25]))).lower(0.3)

@@ -1,8 +1,11 @@
 """`SimulationOptions`: how to integrate — times, model, formulation, solver settings —
 checked once and shared by `simulate`, `simulate_batch` and the gradient code."""
 
+import contextlib
+
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -127,9 +130,14 @@ class SimulationOptions(eqx.Module):
         ):
             if dt0 is None:
                 raise ValueError("a stepsize_controller that is not adaptive needs dt0=")
-        self.t0 = as_float(t0)
-        self.t1 = as_float(t1)
-        self.ts = jnp.linspace(self.t0, self.t1, 101) if ts is None else as_float(ts)
+        # Concrete times stay concrete under a caller's trace (jit, grad of a loss): there
+        # a cast would stage them as tracers, and then neither these checks nor
+        # `times_checked` (a cacheable solve) would apply.
+        concrete = is_concrete(t0, t1, ts)
+        with jax.ensure_compile_time_eval() if concrete else contextlib.nullcontext():
+            self.t0 = as_float(t0)
+            self.t1 = as_float(t1)
+            self.ts = jnp.linspace(self.t0, self.t1, 101) if ts is None else as_float(ts)
         _check_times(self.t0, self.t1, self.ts)
         self.stabilization = as_float(stabilization)
         self.solver = diffrax.Tsit5() if solver is None else solver
