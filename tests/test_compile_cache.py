@@ -213,8 +213,10 @@ def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_
     """Oracle: the lowered program's text. `simulate` with concrete t1/ts called inside the
     caller's `jax.jit` on a traced torque (as an optimiser's loss is) compiles without
     diffrax's host-callback checks, which keep an executable out of the cache; with traced
-    times they stay. The result equals the eager call bit for bit, and the time checks
-    still run there: decreasing concrete ts raise at trace time."""
+    times they stay, even after a solve of the same shapes traced without them (equinox's
+    cache of traced checks does not know the mode). The result equals the eager call bit
+    for bit, and the time checks still run there: decreasing concrete ts raise at trace
+    time."""
     import jax
     import jax.numpy as jnp
 
@@ -228,6 +230,7 @@ def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_
 
     ts = jnp.linspace(0.0, 1.0, 5)  # concrete: made outside the trace
     given = jax.jit(lambda tau: final(tau, ts=ts)).lower(0.3)
+    final(0.3)  # a solve without the checks, of the same shapes as the next one
     traced = jax.jit(lambda tau, t1: final(tau, t1=t1)).lower(0.3, 1.0)
     assert _host_callbacks(given) == 0
     assert _host_callbacks(traced) > 0

@@ -237,3 +237,28 @@ def test_cli_page_lists_every_option(site):
         for action in parser._actions:
             for flag in action.option_strings:
                 assert flag in page, f"jaxsnake {name} {flag} is not on the CLI page"
+
+
+def _cells(path: Path):
+    import nbformat
+
+    return nbformat.read(path, as_version=4).cells
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")))
+def test_rendered_example_is_its_notebook_executed(name):
+    """Oracle: the notebook's own cells. `docs/examples/NAME.ipynb`, what the site renders
+    (never executing), holds exactly the cells of `notebooks/NAME.ipynb`, each code cell
+    executed in order (1, 2, ...) without an error output, and a figure for each cell that
+    draws one (`plt.`/`plot_` in its source). Rendered by `docs/_hooks/render_examples.py`."""
+    source, rendered = _cells(ROOT / "notebooks" / name), _cells(ROOT / "docs" / "examples" / name)
+    assert [(c.cell_type, c.source) for c in rendered] == [(c.cell_type, c.source) for c in source], (
+        f"docs/examples/{name} differs from notebooks/{name}: run python docs/_hooks/render_examples.py"
+    )
+    code = [c for c in rendered if c.cell_type == "code"]
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1))
+    for cell in code:
+        kinds = [o.get("output_type") for o in cell.outputs]
+        assert "error" not in kinds, cell.source[:80]
+        if re.search(r"\bplt\.|plot_\w+\(", cell.source):
+            assert any("image/png" in o.get("data", {}) for o in cell.outputs), cell.source[:80]

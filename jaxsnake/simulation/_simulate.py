@@ -81,17 +81,24 @@ def _runtime_checks_off(off: bool):
     `SimulationOptions` has made those checks on concrete values (`times_checked`; dt0 is
     positive by construction), they are redundant, and leaving them out makes the solve
     cacheable. equinox reads the mode from a module global at trace time (its private
-    `equinox._errors.EQX_ON_ERROR`); without it the checks stay."""
+    `equinox._errors.EQX_ON_ERROR`); without it the checks stay.
+
+    The checks are traced unjitted meanwhile (`branched_error_if_impl` for its jitted
+    twin): the jitted one's trace cache does not key on the mode, so a check traced "off"
+    here would be reused, with no check, by a later solve that needs it (and a check
+    cached earlier would bring its host callbacks in here)."""
     import equinox._errors as errors
 
-    if not off or not hasattr(errors, "EQX_ON_ERROR"):
+    names = ("EQX_ON_ERROR", "branched_error_if_impl_jit", "branched_error_if_impl")
+    if not off or not all(hasattr(errors, name) for name in names):
         yield
         return
-    saved, errors.EQX_ON_ERROR = errors.EQX_ON_ERROR, "off"
+    saved = errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit
+    errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = "off", errors.branched_error_if_impl
     try:
         yield
     finally:
-        errors.EQX_ON_ERROR = saved
+        errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = saved
 
 
 @eqx.filter_jit
