@@ -1,9 +1,9 @@
 """MkDocs hooks for jaxsnake's site; everything generated comes from the package itself.
 
-- Examples: `docs/examples` is a link to `notebooks/`, so every notebook is a page
-  `examples/NAME.ipynb` (rendered by mkdocs-jupyter from its stored cells, never
-  executed); this adds each to the "Examples" section of the nav, in name order, so a
-  new notebook needs no edit here.
+- Examples: every notebook `notebooks/NAME.ipynb` is a page `examples/NAME.ipynb`, its
+  executed copy with the outputs stored (written by `docs/_hooks/render_examples.py`,
+  rendered by mkdocs-jupyter, never executed at build time); this adds each to the
+  "Examples" section of the nav, in name order, so a new notebook needs no edit here.
 - `<!-- jaxsnake:top-level -->` (api/index.md): the names `jaxsnake/__init__.py`
   re-exports, each linked to its entry on its layer's page, taken from the package; a
   name that comes from no layer (defined by `jaxsnake` itself) is documented there.
