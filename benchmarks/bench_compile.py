@@ -13,7 +13,7 @@ the case's own cold figure (ratio = cold / warm).
 
 Cases: `simulate` of the thesis problem (2.25) in the Lagrangian and Hamiltonian
 formulations (Dopri8, 1e-8, t ∈ [0, 10], 101 outputs); `simulate` of the nonholonomic
-board under `PrescribedShape(SinusoidalGait.drive())` (defaults, t ∈ [0, 4π]);
+board under `PrescribedShape(drive_gait())` (defaults, t ∈ [0, 4π]);
 `simulate_batch` of 64 thesis initial conditions on 2 devices with the batch benchmark's
 settings (`bench_batch.py`); one reverse-mode gradient of the drive task
 (`optimize._tasks.task_problem()`, x(4π) by `jax.value_and_grad`); and the commands
@@ -132,9 +132,9 @@ def _drive():
     import jaxsnake as js
 
     board = js.Snakeboard(js.SnakeboardParams.realistic())
-    inputs = js.PrescribedShape(js.SinusoidalGait.drive())
+    control = js.PrescribedShape(js.drive_gait())
     return lambda: (
-        js.simulate(board, jnp.zeros(5), jnp.zeros(5), t1=4 * np.pi, model="nonholonomic", inputs=inputs).q
+        js.simulate(board, jnp.zeros(5), jnp.zeros(5), t1=4 * np.pi, model="nonholonomic", control=control).q
     )
 
 

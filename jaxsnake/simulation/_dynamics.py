@@ -104,6 +104,10 @@ class Dynamics(eqx.Module):
         )
 
     def __call__(self, t, y, args):
+        return _vector_field(self, t, y, args)
+
+    def evaluate(self, t, y, args):
+        """f(t, y, args), traced anew on each call (`__call__` traces it once)."""
         system, control, stabilization = args
         if self.formulation == "hamiltonian":
             Q, P = self.split(system, y)
@@ -123,6 +127,15 @@ class Dynamics(eqx.Module):
         return jnp.concatenate([Qdot, Qddot])
 
 
+# One trace of the vector field per configuration: a solver calls it at every stage, in the
+# initial step and in the event's root find, and each call would otherwise trace the nested
+# derivatives of L again. XLA inlines the call.
+@eqx.filter_jit
+def _vector_field(dynamics: Dynamics, t, y, args):
+    return dynamics.evaluate(t, y, args)
+
+
+@eqx.filter_jit  # traced once: the event's check, its root find and the status use it
 def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu"):
     """(rank indicator, matrix indicator) at q: real numbers that vanish where the
     constraint one-forms lose rank and where the system matrix K(q) is singular.
