@@ -56,12 +56,20 @@ class _Field(eqx.Module):
     times: Callable | None
 
     def __call__(self, t, y, args):
+        return _field(self, t, y)
+
+    def evaluate(self, t, y):
         n = self.system.n
         q, p = y[:n], y[n : 2 * n]
         tF, vF = _free_velocities(self.times, t, len(self.system.free_times), y.dtype)
         q = q.at[_free_coordinates(self.system)].set(tF)  # q_μ = t_μ(t) exactly
         dq, dp, dz, _ = self.system.flow(q, p, vF)
         return jnp.concatenate([dq, dp, dz[None]])
+
+
+@eqx.filter_jit  # traced once, not at each stage of the solver (nested derivatives of H)
+def _field(field: _Field, t, y):
+    return field.evaluate(t, y)
 
 
 @eqx.filter_jit
