@@ -223,11 +223,9 @@ class OutputDir:
                 # The swallowed interrupt is recorded above; Python's "Exception ignored"
                 # report of it would break the one-line message.
                 if not isinstance(info.exc_value, KeyboardInterrupt):
-                    previous_hook(info)
+                    self.previous_hook(info)
 
-            previous_hook = sys.unraisablehook
-            self.previous_hook = previous_hook
-            sys.unraisablehook = unraisable
+            self.previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
             self.previous_handler = signal.signal(signal.SIGINT, interrupted)
         return self
 
