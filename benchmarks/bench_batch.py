@@ -136,12 +136,10 @@ def run(
     # Dopri8 needs ~3.5x fewer steps than Tsit5 at 1e-8 (median 112 vs 387 here): measured
     # 1.24x the Tsit5 batch throughput, end states equal to 6e-7. Its stages unrolled
     # (js.UnrolledRungeKutta, the same method in fewer XLA kernels): 1.17x again, for a
-    # compile about twice as long. The right-hand side and the event's indicators as
-    # scalar programs (scalarize=True, fewer and fused kernels): timed against the array
-    # right-hand side in the same run (the row "... arrays right-hand side").
+    # compile about twice as long.
     kw = dict(
         t1=T1, ts=ts, rtol=TOL, atol=TOL, max_steps=MAX_STEPS, linear_solver="schur",
-        solver=js.UnrolledRungeKutta(diffrax.Dopri8()), scalarize=True,
+        solver=js.UnrolledRungeKutta(diffrax.Dopri8()),
     )  # fmt: skip
     ndev = len(jax.devices())
     rows = []
@@ -156,7 +154,8 @@ def run(
             cost_hint="speed",
             progress=False,
             devices=devices,
-            **(kw | extra),
+            **kw,
+            **extra,
         )
 
     first, t_first = timed(batch)
@@ -167,12 +166,6 @@ def run(
     _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
     _, q0_b, qdot0_b = initial_conditions(n, seed=1, away=True)
     traj_b, t_batch_b = timed(lambda: batch(q0=q0_b, qdot0=qdot0_b))
-    arrays, _ = timed(lambda: batch(scalarize=False))  # compile
-    _, t_arrays = timed(lambda: batch(scalarize=False))
-    _, t_arrays_b = timed(lambda: batch(q0=q0_b, qdot0=qdot0_b, scalarize=False))
-    _, t_batch_again = timed(batch)  # the scalar batch once more, after the array one
-    t_batch = min(t_batch, t_batch_again)
-    arrays_diff = float(np.nanmax(np.abs(np.asarray(arrays.q[:, -1]) - np.asarray(traj.q[:, -1]))))
     status = np.bincount(np.asarray(traj.status), minlength=5)
     steps = np.asarray(traj.num_steps)
 
@@ -247,13 +240,6 @@ def run(
              reference_name="scipy RK45 loop", better="higher"),
         dict(figure="batch throughput, no singularity event", value=n / t_noevent, unit="traj/s",
              reference=thr_ref, reference_name="scipy RK45 loop", better="higher"),
-        dict(figure="batch throughput (bench ICs), scalarize=True", value=thr, unit="traj/s",
-             reference=n / t_arrays, reference_name="the same, arrays right-hand side (scalarize=False)",
-             better="higher"),
-        dict(figure="batch throughput (phi away from 0), scalarize=True", value=n / t_batch_b, unit="traj/s",
-             reference=n / t_arrays_b, reference_name="the same, arrays right-hand side", better="higher"),
-        dict(figure="end-state max|q_arrays - q_scalar|", value=arrays_diff, unit="", reference=None,
-             reference_name="scalarize=False against True", better="lower"),
         dict(figure=f"batch wall time ({n} traj)", value=t_batch, unit="s", reference=t_scipy_full,
              reference_name=f"scipy loop ({len(subset)} timed, scaled)", better="lower"),
         dict(figure="compile time of the first batch call (first - compiled)", value=t_first - t_batch,
@@ -284,8 +270,7 @@ def run(
         scipy_rhs_evaluations=int(sum(nfev for _, nfev in scipy_runs)),
         chunk_size=chunk_size,
         lanes=lanes,
-        solver="UnrolledRungeKutta(Dopri8), linear_solver='schur', scalarize=True, cost_hint='speed', "
-        "pool of lanes",
+        solver="UnrolledRungeKutta(Dopri8), linear_solver='schur', cost_hint='speed', pool of lanes",
         references=ref_info,
     )
     for row in rows:

@@ -37,7 +37,7 @@ def batch_throughput(n: int, lanes: int, solver) -> tuple[float, float, dict]:
     params, q0, qdot0 = bench_batch.initial_conditions(n)
     kw = dict(
         t1=bench_batch.T1, ts=np.linspace(0.0, bench_batch.T1, bench_batch.NUM_OUT), rtol=bench_batch.TOL,
-        atol=bench_batch.TOL, max_steps=bench_batch.MAX_STEPS, linear_solver="schur", scalarize=True,
+        atol=bench_batch.TOL, max_steps=bench_batch.MAX_STEPS, linear_solver="schur",
         solver=solver, chunk_size=n, lanes=min(n, lanes),
         cost_hint="speed", progress=False,
     )  # fmt: skip

@@ -12,8 +12,7 @@
   each while body.
 
 Settings as `bench_batch.py` (rtol = atol = 1e-8, t ∈ [0, 10], `UnrolledRungeKutta(Dopri8)`,
-Schur solve, `scalarize=True`; `--arrays` for the array right-hand side). One device, one
-process; prints one line per figure.
+Schur solve). One device, one process; prints one line per figure.
 """
 
 import argparse
@@ -44,7 +43,6 @@ def settings(**extra):
         t1=bench_batch.T1, ts=jnp.linspace(0.0, bench_batch.T1, bench_batch.NUM_OUT), rtol=bench_batch.TOL,
         atol=bench_batch.TOL, max_steps=bench_batch.MAX_STEPS, linear_solver="schur",
         solver=js.UnrolledRungeKutta(diffrax.Dopri8()), progress=False, devices=jax.devices()[:1],
-        scalarize="--arrays" not in sys.argv,
     ) | extra  # fmt: skip
 
 
@@ -88,7 +86,6 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lanes", default="1,2,4,8,16,32,64,128,256,512")
     ap.add_argument("--hlo", action="store_true", help="count the compiled loop's instructions")
-    ap.add_argument("--arrays", action="store_true", help="the array right-hand side (scalarize=False)")
     args = ap.parse_args(argv)
     js_warnings = __import__("warnings")
     js_warnings.simplefilter("ignore", js.PhysicalityWarning)

@@ -52,8 +52,7 @@ def solve_unpivoted(
         det = det * pivot
         if k + 1 < n:
             factors = Ab[k + 1 :, k] / pivot
-            below = Ab[k + 1 :, k:] - factors[:, None] * Ab[k, k:][None, :]
-            Ab = jnp.concatenate([Ab[: k + 1], jnp.concatenate([Ab[k + 1 :, :k], below], axis=1)])
+            Ab = Ab.at[k + 1 :, k:].add(-factors[:, None] * Ab[k, k:][None, :])
     U, Y = Ab[:, :n], Ab[:, n:]
     X = [None] * n
     for i in reversed(range(n)):

@@ -195,7 +195,7 @@ def _run_chunk(
             return dynamics(t, y, (args[0], args[1], options.stabilization))
 
         def condition(t, y, args):
-            return singularity_condition(args[0], y, N, args[2], options.linear_solver, options.scalarize)
+            return singularity_condition(args[0], y, N, args[2], options.linear_solver)
 
         saved = integrate_pool(
             vector_field,

@@ -47,7 +47,7 @@ class SimulationProblem(eqx.Module):
     @property
     def dynamics(self) -> Dynamics:
         o = self.options
-        return Dynamics(o.model, o.formulation, o.linear_solver, o.scalarize)
+        return Dynamics(o.model, o.formulation, o.linear_solver)
 
     @property
     def dimension(self) -> int:

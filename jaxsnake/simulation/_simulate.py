@@ -109,7 +109,7 @@ def integrate(problem: SimulationProblem) -> Trajectory:
     dynamics = problem.dynamics
     args = (problem.system, problem.control, o.stabilization)
     event = (
-        singularity_event(problem.dimension, problem.signs, o.linear_solver, o.scalarize)
+        singularity_event(problem.dimension, problem.signs, o.linear_solver)
         if o.stop_at_singularity
         else None
     )
