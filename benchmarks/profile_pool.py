@@ -12,7 +12,12 @@
   each while body.
 
 Settings as `bench_batch.py` (rtol = atol = 1e-8, t ∈ [0, 10], `UnrolledRungeKutta(Dopri8)`,
-Schur solve). One device, one process; prints one line per figure.
+Schur solve). One device, one process, pinned to one core (`--no-pin`: not): so the figures
+are the cost of a lane-step on one core. Unpinned, XLA's CPU runtime moves the pool's while
+body between the idle cores' threads, and a lane-step costs about 1.6× as much (measured
+2026-12-15: 24.1 against 14.9 µs, 32 lanes, 512 conditions of the second set); with one JAX
+device per core (`bench_batch.py`) every core is busy and the cost is the pinned one. Prints
+one line per figure.
 """
 
 import argparse
@@ -21,6 +26,9 @@ import os
 import re
 import sys
 import tempfile
+
+if "--no-pin" not in sys.argv and hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # before JAX sizes its thread pool
 
 if "--hlo" in sys.argv and "jax" not in sys.modules:
     _DUMP = tempfile.mkdtemp(prefix="pool_hlo_")
@@ -86,6 +94,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lanes", default="1,2,4,8,16,32,64,128,256,512")
     ap.add_argument("--hlo", action="store_true", help="count the compiled loop's instructions")
+    ap.add_argument("--no-pin", action="store_true", help="do not pin the process to one core")
     args = ap.parse_args(argv)
     js_warnings = __import__("warnings")
     js_warnings.simplefilter("ignore", js.PhysicalityWarning)
