@@ -112,6 +112,38 @@ def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_paddi
     assert seen == {ENDED_SUCCESSFULLY, ENDED_AT_EVENT, ENDED_AT_MAX_STEPS}
 
 
+def test_a_wide_pool_narrows_three_times_and_keeps_every_element_exact():
+    """48 oscillators on 32 lanes, frequencies 0.2–12 rad/s so that their step counts spread
+    over two orders of magnitude: the last ones finish in the pools of 8, 2 and 1 lanes
+    (`_narrowings(32)`). Oracles: the closed form x = a cos(ω t), v = −a ω sin(ω t) at every
+    output time (1e-7) and `diffeqsolve`'s accepted step count for each element (±1: two
+    vmapped lanes may part from one solve at a borderline accept, see `RTOL`)."""
+    from jaxsnake.simulation._pool import _narrowings
+
+    assert _narrowings(32) == [8, 2, 1]
+    rng = np.random.default_rng(3)
+    omegas = jnp.asarray(rng.permutation(np.geomspace(0.2, 12.0, 48)))
+    amps = jnp.asarray(rng.uniform(0.5, 2.0, 48))
+    y0s = jnp.stack([amps, jnp.zeros(48)], axis=1)
+    args = (omegas, jnp.full(48, -10.0))
+    solver, controller = diffrax.Tsit5(), diffrax.PIDController(rtol=1e-10, atol=1e-10)
+    saved_ts, saved_ys, codes, steps = jax.jit(
+        lambda y0s, args: integrate_pool(
+            oscillator, None, None, solver, controller, 0.0, 3.0, TS, None, 4096, y0s, args, 32
+        )
+    )(y0s, args)
+    assert np.all(np.asarray(codes) == ENDED_SUCCESSFULLY)
+    t = np.asarray(TS)[None, :]
+    w, a = np.asarray(omegas)[:, None], np.asarray(amps)[:, None]
+    np.testing.assert_allclose(saved_ys[:, :-1, 0], a * np.cos(w * t), atol=1e-7)
+    np.testing.assert_allclose(saved_ys[:, :-1, 1], -a * w * np.sin(w * t), atol=1e-7)
+    counts = np.asarray(steps)
+    assert counts.max() > 20 * counts.min()  # a real tail
+    for i in range(48):
+        ref = reference(y0s[i], (omegas[i], args[1][i]), solver, controller, max_steps=4096, event=False)
+        assert abs(int(counts[i]) - int(ref[3])) <= 1
+
+
 def test_pool_without_event_matches_the_closed_form():
     """Oracle: x = a cos(ω t), v = −a ω sin(ω t) at the output times (rtol = atol =
     1e-10), and the final entry is the state at t1 = 3."""
