@@ -112,15 +112,15 @@ def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_paddi
     assert seen == {ENDED_SUCCESSFULLY, ENDED_AT_EVENT, ENDED_AT_MAX_STEPS}
 
 
-def test_a_wide_pool_narrows_three_times_and_keeps_every_element_exact():
+def test_a_wide_pool_narrows_and_keeps_every_element_exact():
     """48 oscillators on 32 lanes, frequencies 0.2–12 rad/s so that their step counts spread
-    over two orders of magnitude: the last ones finish in the pools of 8, 2 and 1 lanes
+    over two orders of magnitude: the last ones finish in the pools of 4 and 1 lanes
     (`_narrowings(32)`). Oracles: the closed form x = a cos(ω t), v = −a ω sin(ω t) at every
     output time (1e-7) and `diffeqsolve`'s accepted step count for each element (±1: two
     vmapped lanes may part from one solve at a borderline accept, see `RTOL`)."""
     from jaxsnake.simulation._pool import _narrowings
 
-    assert _narrowings(32) == [8, 2, 1]
+    assert _narrowings(32) == [4, 1]
     rng = np.random.default_rng(3)
     omegas = jnp.asarray(rng.permutation(np.geomspace(0.2, 12.0, 48)))
     amps = jnp.asarray(rng.uniform(0.5, 2.0, 48))

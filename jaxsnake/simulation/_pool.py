@@ -30,13 +30,9 @@ from jaxtyping import Array, Bool, Float, Int, PyTree
 from ._events import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_OTHERWISE, ENDED_SUCCESSFULLY
 from ._solvers import initial_step
 
-NARROWINGS = (4, 16)
-"""When the queue is empty and at most `lanes // 4` lanes are still running, they move to a
-pool that narrow; at most `lanes // 16`, to one narrower still; the last one to a pool of
-one lane. (A pool steps all its lanes, idle or not. On the benchmark's heavy-tailed
-conditions, 32 lanes on 2 devices, these widths (8, 2, 1) took 1.35× the throughput of the
-earlier (4, 1) for a compile 15% longer; halving down to 1 (16, 8, 4, 2, 1): 1.29×, and a
-compile twice as long.)"""
+NARROWING = 8
+"""When the queue is empty and at most `lanes // NARROWING` lanes are still running, they
+move to a pool that narrow, and the last one to a pool of one lane."""
 
 
 def _select(pred, new, old):
@@ -52,7 +48,7 @@ def _select(pred, new, old):
 def _narrowings(lanes: int) -> list[int]:
     """The widths the pool narrows to, in turn."""
     widths = []
-    for width in (*(lanes // k for k in NARROWINGS), 1):
+    for width in (lanes // NARROWING, 1):
         if 1 <= width < (widths[-1] if widths else lanes):
             widths.append(width)
     return widths
@@ -326,8 +322,7 @@ def integrate_pool(
       the rest is padding whose outputs are left unset.
     - `lanes`: elements integrated at once (1 ≤ lanes ≤ Q). Put the costliest elements
       first: lanes are refilled in queue order, and the last elements to end finish in
-      pools of `lanes // 4` and `lanes // 16` lanes (`NARROWINGS`), the very last in a
-      pool of one.
+      a pool of `lanes // NARROWING` lanes, the very last in a pool of one.
 
     **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
     num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
