@@ -14,10 +14,10 @@
 Settings as `bench_batch.py` (rtol = atol = 1e-8, t ∈ [0, 10], `UnrolledRungeKutta(Dopri8)`,
 Schur solve). One device, one process, pinned to one core (`--no-pin`: not): so the figures
 are the cost of a lane-step on one core. Unpinned, XLA's CPU runtime moves the pool's while
-body between the idle cores' threads, and a lane-step costs about 1.6× as much (measured
-2026-12-15: 24.1 against 14.9 µs, 32 lanes, 512 conditions of the second set); with one JAX
-device per core (`bench_batch.py`) every core is busy and the cost is the pinned one. Prints
-one line per figure.
+body between the idle cores' threads, and a lane-step costs 1.6–1.9× as much (measured
+2026-12-15: 24.1–28.4 against 14.7–15.0 µs, 32 lanes, 512 conditions of the second set);
+with one JAX device per core (`bench_batch.py`) every core is busy and the cost is the pinned
+one. Prints one line per figure.
 """
 
 import argparse
