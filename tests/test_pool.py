@@ -36,6 +36,12 @@ def half_amplitude(t, y, args):
     return y[0] - level
 
 
+def closed_form(omegas, amps, t):
+    """(x, v) of each oscillator at the times t: a cos(ω t) and −a ω sin(ω t), (elements, times)."""
+    w, a, t = np.asarray(omegas)[:, None], np.asarray(amps)[:, None], np.asarray(t)[None, :]
+    return a * np.cos(w * t), -a * w * np.sin(w * t)
+
+
 def event_condition(t, y, args, **kwargs):
     return half_amplitude(t, y, args)
 
@@ -133,10 +139,9 @@ def test_a_wide_pool_narrows_and_keeps_every_element_exact():
         )
     )(y0s, args)
     assert np.all(np.asarray(codes) == ENDED_SUCCESSFULLY)
-    t = np.asarray(TS)[None, :]
-    w, a = np.asarray(omegas)[:, None], np.asarray(amps)[:, None]
-    np.testing.assert_allclose(saved_ys[:, :-1, 0], a * np.cos(w * t), atol=1e-7)
-    np.testing.assert_allclose(saved_ys[:, :-1, 1], -a * w * np.sin(w * t), atol=1e-7)
+    x, v = closed_form(omegas, amps, TS)
+    np.testing.assert_allclose(saved_ys[:, :-1, 0], x, atol=1e-7)
+    np.testing.assert_allclose(saved_ys[:, :-1, 1], v, atol=1e-7)
     counts = np.asarray(steps)
     assert counts.max() > 20 * counts.min()  # a real tail
     for i in range(48):
@@ -157,8 +162,7 @@ def test_pool_without_event_matches_the_closed_form():
     np.testing.assert_array_equal(np.asarray(codes), ENDED_SUCCESSFULLY)
     t = np.concatenate([np.asarray(TS), [3.0]])
     np.testing.assert_allclose(saved_ts, np.broadcast_to(t, (3, 8)), rtol=0, atol=1e-12)
-    x = amps[:, None] * np.cos(omegas[:, None] * t)
-    v = -(amps * omegas)[:, None] * np.sin(omegas[:, None] * t)
+    x, v = closed_form(omegas, amps, t)
     np.testing.assert_allclose(saved_ys[..., 0], x, atol=1e-8)
     np.testing.assert_allclose(saved_ys[..., 1], v, atol=1e-8)
 
