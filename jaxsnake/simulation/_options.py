@@ -133,11 +133,18 @@ class SimulationOptions(eqx.Module):
         # Concrete times stay concrete under a caller's trace (jit, grad of a loss): there
         # a cast would stage them as tracers, and then neither these checks nor
         # `times_checked` (a cacheable solve) would apply.
+        # Concrete default output times come from NumPy: `jnp.linspace` there would compile
+        # its own small programs eagerly, a few tenths of a second of every first call.
         concrete = is_concrete(t0, t1, ts)
         with jax.ensure_compile_time_eval() if concrete else contextlib.nullcontext():
             self.t0 = as_float(t0)
             self.t1 = as_float(t1)
-            self.ts = jnp.linspace(self.t0, self.t1, 101) if ts is None else as_float(ts)
+            if ts is not None:
+                self.ts = as_float(ts)
+            elif concrete:
+                self.ts = as_float(np.linspace(float(self.t0), float(self.t1), 101))
+            else:
+                self.ts = jnp.linspace(self.t0, self.t1, 101)
         _check_times(self.t0, self.t1, self.ts)
         self.stabilization = as_float(stabilization)
         self.solver = diffrax.Tsit5() if solver is None else solver

@@ -178,16 +178,16 @@ def check_initial_state(state: InitialState, options: SimulationOptions, batched
         return f" (batch element {int(np.flatnonzero(bad)[0])})" if batched else ""
 
     singular = "the initial configuration is singular: "
-    where = first(state.rank < RANK_TOLERANCE)
+    where = first(np.asarray(state.rank) < RANK_TOLERANCE)
     if where is not None:
         raise ValueError(f"{singular}the constraint one-forms lose rank there{where}")
-    where = first(state.matrix < SINGULAR_TOLERANCE)
+    where = first(np.asarray(state.matrix) < SINGULAR_TOLERANCE)
     if where is not None:
         raise ValueError(f"{singular}the system matrix (2.27) is singular there{where}")
     where = first(~np.all(np.isfinite(np.asarray(state.y0)), axis=-1))
     if where is not None:
         raise ValueError(f"the initial state is not finite (singular Legendre map for p0?){where}")
-    where = first(state.residual > INITIAL_RESIDUAL_TOLERANCE)
+    where = first(np.asarray(state.residual) > INITIAL_RESIDUAL_TOLERANCE)
     if where is not None:
         raise ValueError(
             f"qdot0 violates the constraints{where}; use jaxsnake.project_velocities to make it consistent"

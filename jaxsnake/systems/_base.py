@@ -151,7 +151,7 @@ def num_coordinates(system: AbstractSystem) -> int:
 def num_constraints(system: AbstractSystem) -> int:
     """k, the number of constraint one-forms (rows of `constraint_forms`), from its shape."""
     n = num_coordinates(system)
-    shape = jax.eval_shape(system.constraint_forms, jnp.zeros(n))
+    shape = jax.eval_shape(system.constraint_forms, jax.ShapeDtypeStruct((n,), jnp.result_type(float)))
     return shape.shape[0]
 
 
