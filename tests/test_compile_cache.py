@@ -102,13 +102,14 @@ def test_cached_results_equal_uncached_bit_for_bit_and_survive_corrupt_entries(t
     """Oracle: the uncached run. `JAXSNAKE_CACHE_DIR=PATH` switches the cache on at import:
     the cold run writes entries there (and nowhere else), the warm run reads them (and
     writes none), and a run on corrupted entries still succeeds; all give bit-identical
-    outputs. The main solve itself (`jit_integrate`, with diffrax's host-callback checks
-    left out where the options were checked) is among the entries."""
+    outputs. The main solve itself (`jit_solve_initial_value_problem`: the initial state and
+    the integration, with diffrax's host-callback checks left out where the options were
+    checked) is among the entries."""
     cache = tmp_path / "cache"
     _run(tmp_path, tmp_path / "cold.npz", cache=cache)
     written = _entries(cache)
     assert written, "the cold run wrote no cache entries"
-    assert any(name.startswith("jit_integrate-") for name in written), sorted(written)
+    assert any(name.startswith("jit_solve_initial_value_problem-") for name in written), sorted(written)
     assert _files_under(tmp_path / "xdg") == [] and _files_under(tmp_path / "home") == []
     _run(tmp_path, tmp_path / "warm.npz", cache=cache)
     assert _entries(cache).keys() == written.keys()

@@ -202,11 +202,25 @@ def make_problem(system, q0, qdot0=None, p0=None, control=None, *, options: Simu
 
     **Raises:** `ValueError`, as `simulate` documents.
     """
+    system, q0, qdot0, p0 = checked_arguments(system, q0, qdot0, p0, control, options)
+    state = initial_state(system, control, q0, qdot0, p0, options)
+    check_initial_state(state, options)
+    return problem_from(system, control, state, options)
+
+
+def checked_arguments(system, q0, qdot0, p0, control, options: SimulationOptions):
+    """(system, q0, qdot0, p0) as a system and float arrays, after `check_arguments`.
+
+    **Raises:** `ValueError`, as `simulate` documents for its arguments.
+    """
     system = as_system_or_raise(system)
     q0, qdot0, p0 = as_float(q0), as_float(qdot0), as_float(p0)
     check_arguments(system, q0, qdot0, p0, control, options)
-    state = initial_state(system, control, q0, qdot0, p0, options)
-    check_initial_state(state, options)
+    return system, q0, qdot0, p0
+
+
+def problem_from(system, control, state: InitialState, options: SimulationOptions) -> SimulationProblem:
+    """The `SimulationProblem` that starts from `state` (its checks are the caller's)."""
     return SimulationProblem(system, control, state.y0, state.signs, options)
 
 

@@ -9,7 +9,14 @@ import equinox as eqx
 from ..inputs import AbstractInput
 from ._events import end_code, singularity_event
 from ._options import SimulationOptions
-from ._problem import SimulationProblem, control_argument, make_problem
+from ._problem import (
+    SimulationProblem,
+    check_initial_state,
+    checked_arguments,
+    control_argument,
+    initial_state,
+    problem_from,
+)
 from ._solvers import initial_step
 from ._trajectory import Trajectory, assemble_trajectory
 
@@ -67,8 +74,21 @@ def simulate(
     ```
     """
     control = control_argument(control, inputs)
-    problem = make_problem(system, q0, qdot0, p0, control, options=SimulationOptions(**options))
-    return integrate(problem)
+    options = SimulationOptions(**options)
+    system, q0, qdot0, p0 = checked_arguments(system, q0, qdot0, p0, control, options)
+    trajectory, state = solve_initial_value_problem(system, control, q0, qdot0, p0, options)
+    check_initial_state(state, options)
+    return trajectory
+
+
+@eqx.filter_jit
+def solve_initial_value_problem(system, control, q0, qdot0, p0, options: SimulationOptions):
+    """(`Trajectory`, `InitialState`): the initial state of `simulate`'s arguments and the
+    integration from it, in one compiled program (one compilation and one cache entry on a
+    first call, not two). The caller checks the initial state's diagnostics afterwards
+    (`check_initial_state`); where they fail, the trajectory is discarded unread."""
+    state = initial_state(system, control, q0, qdot0, p0, options)
+    return integrate(problem_from(system, control, state, options)), state
 
 
 @contextlib.contextmanager
