@@ -163,8 +163,10 @@ def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Traject
             torques = control(t, Q[:n], Qdot[:n])
         return Q, Qdot, P, mult, torques
 
-    Q, Qdot, P, mult, torques = jax.vmap(observe)(ts, ys)
-    Qf, Qdotf, Pf, _, _ = observe(t_stop, y_final)
+    # The outputs and the final state observed in one vmap: one copy of `observe` compiled.
+    observed = jax.vmap(observe)(jnp.append(ts, t_stop), jnp.concatenate([ys, y_final[None]]))
+    Q, Qdot, P, mult, torques = jax.tree.map(lambda x: x[:-1], observed)
+    Qf, Qdotf, Pf = (x[-1] for x in observed[:3])
     mask = lambda x: None if x is None else mask_after_stop(x, valid)  # noqa: E731
     return Trajectory(
         ts=ts,
