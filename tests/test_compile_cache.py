@@ -238,3 +238,35 @@ def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_
     np.testing.assert_array_equal(given.compile()(0.3), final(0.3, ts=ts))
     with pytest.raises(ValueError, match="strictly increasing"):
         jax.jit(lambda tau: final(tau, ts=np.array([0.0, 0.5, 0.25]))).lower(0.3)
+
+
+# Integrates the Landau problem's complete Hamilton–Jacobi system (Güler) once.
+RUN_GULER = textwrap.dedent(
+    """
+    import jax.numpy as jnp
+    from jaxsnake import mechanics, systems
+    from jaxsnake.simulation import integrate_guler
+
+    s = systems.Landau(B=2.0, k=1.0)
+    q, qdot = s.initial_state()
+    g = mechanics.guler_system(s.lagrangian, q, qdot)
+    integrate_guler(g, q, t1=1.0, ts=jnp.linspace(0.0, 1.0, 5)).q.block_until_ready()
+    """
+)
+
+
+def test_the_guler_solve_is_written_to_the_cache(tmp_path):
+    """Oracle: the cache folder. JAX writes no entry for an executable with host callbacks;
+    `integrate_guler` checks its times on the host and leaves diffrax's callback checks out,
+    so its solve (`jit__solve`) is among the entries a first run writes."""
+    cache = tmp_path / "cache"
+    proc = subprocess.run(
+        [sys.executable, "-c", RUN_GULER],
+        env=_env(tmp_path, cache=cache),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    written = sorted(_entries(cache))
+    assert any(name.startswith("jit__solve-") for name in written), written

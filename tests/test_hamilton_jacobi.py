@@ -151,7 +151,8 @@ def test_regular_case_is_hamiltons_route_of_simulate():
 
 def test_integration_bad_inputs(gauge, landau):
     """Oracle: the documented errors — gauge times missing, a state off the constraint
-    surface (p₁ = 1 violates the secondary p₁ ≈ 0), a non-finite state, t1 ≤ t0."""
+    surface (p₁ = 1 violates the secondary p₁ ≈ 0), a non-finite state, t1 ≤ t0, output
+    times not increasing or outside [t0, t1]."""
     s, g, _ = gauge
     q, _ = s.initial_state()
     with pytest.raises(ValueError, match="gauge"):
@@ -163,3 +164,7 @@ def test_integration_bad_inputs(gauge, landau):
         integrate_guler(gl, jnp.array([jnp.inf, 0.0]), t1=1.0)
     with pytest.raises(ValueError, match="greater than t0"):
         integrate_guler(gl, jnp.array([1.0, 0.0]), t1=0.0)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        integrate_guler(gl, jnp.array([1.0, 0.0]), t1=1.0, ts=jnp.array([0.0, 0.5, 0.25]))
+    with pytest.raises(ValueError, match=r"must lie in \[t0, t1\]"):
+        integrate_guler(gl, jnp.array([1.0, 0.0]), t1=1.0, ts=jnp.array([0.0, 2.0]))

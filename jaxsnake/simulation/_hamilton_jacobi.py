@@ -14,7 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..mechanics import GulerSystem
+from ..mechanics import GulerSystem, is_concrete
+from ._options import check_times, runtime_checks_off
 
 # Largest constraint residual accepted in an initial state (relative to 1 + |state|).
 INITIAL_RESIDUAL_TOLERANCE = 1e-8
@@ -79,19 +80,22 @@ def _constraints(system, q, p):
 
 
 @eqx.filter_jit
-def _solve(field, y0, t0, t1, ts, solver, controller, max_steps):
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
-        t0,
-        t1,
-        None,
-        y0,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller,
-        max_steps=max_steps,
-        throw=False,
-    )
+def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, times_checked: bool):
+    # diffrax's own time checks are host callbacks, which keep the solve out of the
+    # persistent cache; where the times were checked on the host they are left out.
+    with runtime_checks_off(times_checked):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver,
+            t0,
+            t1,
+            None,
+            y0,
+            saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=controller,
+            max_steps=max_steps,
+            throw=False,
+        )
     system, n = field.system, field.system.n
 
     def observe(t, y):
@@ -130,7 +134,8 @@ def integrate_guler(
 
     **Returns:** a `GulerTrajectory` with z(t₀) = 0.
 
-    **Raises:** `ValueError` for a non-finite or wrongly shaped state, t1 ≤ t0, free times
+    **Raises:** `ValueError` for a non-finite or wrongly shaped state, t1 ≤ t0, output
+    times `ts` outside [t0, t1] or not strictly increasing, free times
     without `times` (or `times` of the wrong length), or an initial state off the
     constraint surface.
     """
@@ -162,13 +167,15 @@ def integrate_guler(
             f"the initial state violates the constraints (largest |constraint| = "
             f"{float(np.max(np.abs(residual))):.3g}); it must lie on the complete constraint surface"
         )
-    ts = jnp.linspace(t0, t1, 101) if ts is None else jnp.asarray(ts, dtype=q0.dtype)
+    ts = np.linspace(t0, t1, 101) if ts is None else ts
+    ts = jnp.asarray(ts, dtype=q0.dtype)
+    check_times(t0, t1, ts)
     y0 = jnp.concatenate([q0, p0, jnp.zeros(1, q0.dtype)])
     solver = diffrax.Tsit5() if solver is None else solver
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     out_ts, ys, q, v, c, result, steps = _solve(
         _Field(system, times), y0, jnp.asarray(t0, q0.dtype), jnp.asarray(t1, q0.dtype), ts, solver,
-        controller, max_steps,
+        controller, max_steps, is_concrete(ts),
     )  # fmt: skip
     return GulerTrajectory(
         ts=out_ts, q=q, p=ys[:, n : 2 * n], z=ys[:, 2 * n], time_velocities=v, constraints=c,

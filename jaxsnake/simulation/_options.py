@@ -16,7 +16,9 @@ MODELS = ("extended", "nonholonomic")
 FORMULATIONS = ("lagrangian", "hamiltonian")
 
 
-def _check_times(t0, t1, ts):
+def check_times(t0, t1, ts):
+    """`ValueError` for non-finite or unordered times, or output times `ts` outside [t0, t1]
+    or not strictly increasing (each check where its values are concrete)."""
     if is_concrete(t0, t1):
         t0_, t1_ = float(t0), float(t1)
         if not (np.isfinite(t0_) and np.isfinite(t1_)):
@@ -145,7 +147,7 @@ class SimulationOptions(eqx.Module):
                 self.ts = as_float(np.linspace(float(self.t0), float(self.t1), 101))
             else:
                 self.ts = jnp.linspace(self.t0, self.t1, 101)
-        _check_times(self.t0, self.t1, self.ts)
+        check_times(self.t0, self.t1, self.ts)
         self.stabilization = as_float(stabilization)
         self.solver = diffrax.Tsit5() if solver is None else solver
         self.stepsize_controller = (
@@ -162,3 +164,33 @@ class SimulationOptions(eqx.Module):
         self.max_steps = int(max_steps)
         self.stop_at_singularity = bool(stop_at_singularity)
         self.times_checked = is_concrete(self.t0, self.t1, self.ts) and (dt0 is None or is_concrete(dt0))
+
+
+@contextlib.contextmanager
+def runtime_checks_off(off: bool):
+    """Trace with equinox's run-time checks off (`EQX_ON_ERROR=off`) when `off`.
+
+    `diffeqsolve` checks the sign of dt0 and the order and range of the output times
+    again inside the compiled solve, by host callbacks, and an executable with host
+    callbacks is never written to JAX's persistent compilation cache. Where
+    `SimulationOptions` has made those checks on concrete values (`times_checked`; dt0 is
+    positive by construction), they are redundant, and leaving them out makes the solve
+    cacheable. equinox reads the mode from a module global at trace time (its private
+    `equinox._errors.EQX_ON_ERROR`); without it the checks stay.
+
+    The checks are traced unjitted meanwhile (`branched_error_if_impl` for its jitted
+    twin): the jitted one's trace cache does not key on the mode, so a check traced "off"
+    here would be reused, with no check, by a later solve that needs it (and a check
+    cached earlier would bring its host callbacks in here)."""
+    import equinox._errors as errors
+
+    names = ("EQX_ON_ERROR", "branched_error_if_impl_jit", "branched_error_if_impl")
+    if not off or not all(hasattr(errors, name) for name in names):
+        yield
+        return
+    saved = errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit
+    errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = "off", errors.branched_error_if_impl
+    try:
+        yield
+    finally:
+        errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = saved

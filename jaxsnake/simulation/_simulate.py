@@ -1,6 +1,5 @@
 """`simulate`: one trajectory of a `SimulationProblem`, integrated by `diffeqsolve`."""
 
-import contextlib
 import inspect
 
 import diffrax
@@ -8,7 +7,7 @@ import equinox as eqx
 
 from ..inputs import AbstractInput
 from ._events import end_code, singularity_event
-from ._options import SimulationOptions
+from ._options import SimulationOptions, runtime_checks_off
 from ._problem import (
     SimulationProblem,
     check_initial_state,
@@ -91,36 +90,6 @@ def solve_initial_value_problem(system, control, q0, qdot0, p0, options: Simulat
     return integrate(problem_from(system, control, state, options)), state
 
 
-@contextlib.contextmanager
-def _runtime_checks_off(off: bool):
-    """Trace with equinox's run-time checks off (`EQX_ON_ERROR=off`) when `off`.
-
-    `diffeqsolve` checks the sign of dt0 and the order and range of the output times
-    again inside the compiled solve, by host callbacks, and an executable with host
-    callbacks is never written to JAX's persistent compilation cache. Where
-    `SimulationOptions` has made those checks on concrete values (`times_checked`; dt0 is
-    positive by construction), they are redundant, and leaving them out makes the solve
-    cacheable. equinox reads the mode from a module global at trace time (its private
-    `equinox._errors.EQX_ON_ERROR`); without it the checks stay.
-
-    The checks are traced unjitted meanwhile (`branched_error_if_impl` for its jitted
-    twin): the jitted one's trace cache does not key on the mode, so a check traced "off"
-    here would be reused, with no check, by a later solve that needs it (and a check
-    cached earlier would bring its host callbacks in here)."""
-    import equinox._errors as errors
-
-    names = ("EQX_ON_ERROR", "branched_error_if_impl_jit", "branched_error_if_impl")
-    if not off or not all(hasattr(errors, name) for name in names):
-        yield
-        return
-    saved = errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit
-    errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = "off", errors.branched_error_if_impl
-    try:
-        yield
-    finally:
-        errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = saved
-
-
 @eqx.filter_jit
 def integrate(problem: SimulationProblem) -> Trajectory:
     """The `Trajectory` of a checked problem, by `diffrax.diffeqsolve` with
@@ -134,7 +103,7 @@ def integrate(problem: SimulationProblem) -> Trajectory:
         else None
     )
     dt0 = initial_step(dynamics, o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0)
-    with _runtime_checks_off(o.times_checked):
+    with runtime_checks_off(o.times_checked):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(dynamics),
             o.solver,
