@@ -19,6 +19,6 @@ def run(params, q0, qdot0, inputs, t1, model="nonholonomic"):
         t1=t1,
         ts=jnp.linspace(0.0, t1, NT),
         model=model,
-        inputs=inputs,
+        control=inputs,
         **TOL,
     )

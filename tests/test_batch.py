@@ -49,7 +49,7 @@ def test_batch_over_states_parameters_and_gait_equals_single_runs_across_chunks(
         params,
         q0,
         qdot0,
-        inputs=inputs,
+        control=inputs,
         batch=("system", "q0", "qdot0", "inputs"),
         chunk_size=3,
         # element 2 (hint > 100 × median) runs alone; the stopping element 3 shares a chunk
@@ -65,7 +65,7 @@ def test_batch_over_states_parameters_and_gait_equals_single_runs_across_chunks(
     for i in range(4):
         p_i = js.SnakeboardParams(m=ms[i], r=rs[i], J0=1.0, J1=1.0)
         u_i = js.Torque(js.SinusoidalGait(amplitude[i], omega[i], phase[i]))
-        single = js.simulate(p_i, q0[i], qdot0[i], inputs=u_i, **KW)
+        single = js.simulate(p_i, q0[i], qdot0[i], control=u_i, **KW)
         _assert_same(batch, single, i)
 
 
@@ -85,13 +85,13 @@ def test_mixed_batch_over_parameters_and_gait_parameters_equals_single_runs():
     q0, qdot0 = jnp.zeros(5), jnp.zeros(5)
     kw = dict(KW, model="nonholonomic")
     batch = js.simulate_batch(
-        params, q0, qdot0, inputs=inputs, batch=("system", "inputs"), chunk_size=2, progress=False, **kw
+        params, q0, qdot0, control=inputs, batch=("system", "inputs"), chunk_size=2, progress=False, **kw
     )
     assert batch.torques.shape == (3, TS.shape[0], 2)
     for i in range(3):
         p_i = js.SnakeboardParams(m=ms[i], r=1.0, J0=J0s[i], J1=0.05, J=0.6)
         g_i = js.PrescribedShape(js.SinusoidalGait(amplitude[i], omega[i], phase[i]))
-        single = js.simulate(p_i, q0, qdot0, inputs=g_i, **kw)
+        single = js.simulate(p_i, q0, qdot0, control=g_i, **kw)
         _assert_same(batch, single, i)
         # and the prescribed shape is followed: ψ(t) = a sin(ω t + δ) (closed form)
         psi = amplitude[i, 0] * jnp.sin(omega[i, 0] * TS + phase[i, 0])

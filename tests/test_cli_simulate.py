@@ -55,7 +55,7 @@ def test_simulate_writes_csv_plots_and_gif(tmp_path, capsys):
         t1=1.0,
         ts=jnp.asarray(0.01 * np.arange(101)),
         model="nonholonomic",
-        inputs=js.PrescribedShape(js.drive_gait()),
+        control=js.PrescribedShape(js.drive_gait()),
     )
     np.testing.assert_allclose(data[:, 1:4], lib.q[:, :3], atol=1e-12)
 

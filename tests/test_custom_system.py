@@ -44,7 +44,7 @@ def _run(q0, v, thetadot, torque):
         t1=T1,
         ts=TS,
         model="nonholonomic",
-        inputs=js.Torque(js.ConstantSignal([torque])),
+        control=js.Torque(js.ConstantSignal([torque])),
         rtol=1e-12,
         atol=1e-12,
     )

@@ -94,7 +94,7 @@ def _nonholonomic_torque_case(t1=1.5):
     q0 = jnp.array([0.1, 0.2, 0.3, 0.1, 0.2])
     # max_steps bounds the checkpointed adjoint's memory; 1.5 s needs far fewer steps.
     problem = GaitProblem(
-        params, q0, jnp.zeros(5), t1=t1, ts=ts, inputs="torque", rtol=TOL, atol=TOL, max_steps=256
+        params, q0, jnp.zeros(5), t1=t1, ts=ts, control="torque", rtol=TOL, atol=TOL, max_steps=256
     )
     gait = js.SinusoidalGait([0.4, 0.1], [2.0, 1.5], [0.3, 0.6])
     return problem, gait, params, q0, jnp.zeros(5)
@@ -110,7 +110,7 @@ def _extended_torque_case():
         t1=1.0,
         ts=jnp.linspace(0, 1.0, NUM_OUTPUTS),
         model="extended",
-        inputs="torque",
+        control="torque",
         rtol=TOL,
         atol=TOL,
     )

@@ -87,7 +87,7 @@ def test_closed_loop_changes_z_by_minus_twice_the_signed_area(name):
         t1=period,
         ts=jnp.linspace(0.0, period, 65),
         model="nonholonomic",
-        inputs=js.PrescribedShape(gait),
+        control=js.PrescribedShape(gait),
         rtol=1e-12,
         atol=1e-12,
     )

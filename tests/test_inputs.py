@@ -144,7 +144,7 @@ def test_torque_input_validation():
     bad = js.Torque(js.ConstantSignal([1.0, 2.0, 3.0]))
     with pytest.raises(ValueError, match="components"):
         js.simulate(
-            js.Snakeboard(STUDY), jnp.zeros(5), jnp.zeros(5), t1=1.0, model="nonholonomic", inputs=bad
+            js.Snakeboard(STUDY), jnp.zeros(5), jnp.zeros(5), t1=1.0, model="nonholonomic", control=bad
         )
     with pytest.raises(ValueError, match="components"):
         js.simulate(
@@ -152,7 +152,7 @@ def test_torque_input_validation():
             jnp.zeros(5),
             jnp.zeros(5),
             t1=1.0,
-            inputs=js.PrescribedShape(js.ConstantSignal([1.0])),
+            control=js.PrescribedShape(js.ConstantSignal([1.0])),
         )
 
 
@@ -165,3 +165,22 @@ def test_feedback_torque_is_a_pytree_of_parameters():
     np.testing.assert_allclose(fb(0.0, q, jnp.zeros(5)), [-0.8, 1.5], atol=1e-15)
     grad = eqx.filter_grad(lambda f: jnp.sum(f(0.0, q, jnp.zeros(5))))(fb)
     np.testing.assert_allclose(grad.params, [-0.4, 0.5], atol=1e-15)
+
+
+def test_deprecated_inputs_keyword_warns_and_equals_control():
+    """Oracle: the same call with `control=`, bit for bit. `inputs=` (the former name) still
+    works for `simulate` and `GaitProblem`, with a `DeprecationWarning`; both names at once
+    is a `ValueError`."""
+    from jaxsnake import optimize as opt
+
+    board, torque = js.Snakeboard(STUDY), js.Torque(js.ConstantSignal([0.1, -0.2]))
+    kw = dict(t1=0.5, ts=jnp.linspace(0.0, 0.5, 3), model="nonholonomic")
+    new = js.simulate(board, jnp.zeros(5), jnp.zeros(5), control=torque, **kw)
+    with pytest.warns(DeprecationWarning, match="inputs= is deprecated"):
+        old = js.simulate(board, jnp.zeros(5), jnp.zeros(5), inputs=torque, **kw)
+    np.testing.assert_array_equal(old.q, new.q)
+    with pytest.raises(ValueError, match="not both"), pytest.warns(DeprecationWarning):
+        js.simulate(board, jnp.zeros(5), jnp.zeros(5), control=torque, inputs=torque, **kw)
+    with pytest.warns(DeprecationWarning, match="GaitProblem"):
+        problem = opt.GaitProblem(STUDY, jnp.zeros(5), jnp.zeros(5), t1=1.0, inputs="torque")
+    assert problem.control == "torque"

@@ -269,7 +269,7 @@ def test_rolling_disk_extended_agrees_iff_linear_momenta_vanish():
     Om, W, phi0 = 1.3, 0.7, 0.4
     qdot = jnp.array([0.5 * Om * np.cos(phi0), 0.5 * Om * np.sin(phi0), Om, W])
     q0 = jnp.array([0.0, 0.0, 0.0, phi0])
-    kw = dict(t1=10.0, ts=jnp.linspace(0.0, 10.0, 201), inputs=ZERO_TORQUE, **TOL)
+    kw = dict(t1=10.0, ts=jnp.linspace(0.0, 10.0, 201), control=ZERO_TORQUE, **TOL)
     nh = js.simulate(DISK, q0, qdot, model="nonholonomic", **kw)
     t = np.asarray(nh.ts)
     x_circle = 0.5 * Om / W * (np.sin(W * t + phi0) - np.sin(phi0))

@@ -138,8 +138,8 @@ def test_optimize_gait_rejects_bad_input(problem):
         )
     with pytest.raises(ValueError, match="AbstractObjective"):
         opt.optimize_gait(problem, _quadratic, gait)
-    with pytest.raises(ValueError, match="inputs"):
-        opt.GaitProblem(js.SnakeboardParams.gait_study(), jnp.zeros(5), jnp.zeros(5), t1=1.0, inputs="force")
+    with pytest.raises(ValueError, match="control"):
+        opt.GaitProblem(js.SnakeboardParams.gait_study(), jnp.zeros(5), jnp.zeros(5), t1=1.0, control="force")
     with pytest.raises(ValueError, match="extended"):
         opt.GaitProblem(js.SnakeboardParams.thesis(), jnp.zeros(7), jnp.zeros(7), t1=1.0, model="extended")
 
@@ -188,7 +188,7 @@ def test_extended_model_with_torques_optimises():
         t1=1.0,
         ts=jnp.linspace(0, 1.0, 9),
         model="extended",
-        inputs="torque",
+        control="torque",
         rtol=1e-9,
         atol=1e-9,
     )

@@ -62,7 +62,7 @@ def drive_run():
         t1=1.0,
         ts=jnp.asarray(0.01 * np.arange(101)),
         model="nonholonomic",
-        inputs=js.PrescribedShape(js.drive_gait()),
+        control=js.PrescribedShape(js.drive_gait()),
     )
 
 

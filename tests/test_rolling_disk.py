@@ -19,7 +19,7 @@ TOL = dict(rtol=1e-12, atol=1e-12)
 
 def _simulate(q0, qdot0, gait, inputs="torque"):
     inp = js.Torque(gait) if inputs == "torque" else js.PrescribedShape(gait)
-    return js.simulate(DISK, q0, qdot0, t1=T1, ts=TS, model="nonholonomic", inputs=inp, **TOL)
+    return js.simulate(DISK, q0, qdot0, t1=T1, ts=TS, model="nonholonomic", control=inp, **TOL)
 
 
 def _sine_response(A, w, p, inertia, t):

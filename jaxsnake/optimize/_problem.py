@@ -5,10 +5,11 @@ import warnings
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ..inputs import AbstractSignal, PrescribedShape, Torque
-from ..mechanics import as_float
+from ..mechanics import as_float, is_concrete
 from ..simulation import Trajectory, simulate
 from ..systems import AbstractSystem, as_system
 
@@ -89,7 +90,12 @@ class GaitProblem(eqx.Module):
         self.q0 = as_float(q0)
         self.qdot0 = as_float(qdot0)
         self.t1 = as_float(t1)
-        self.ts = jnp.linspace(0.0, self.t1, 65) if ts is None else as_float(ts)
+        if ts is not None:
+            self.ts = as_float(ts)
+        elif is_concrete(self.t1):  # NumPy: no eagerly compiled linspace
+            self.ts = as_float(np.linspace(0.0, float(self.t1), 65))
+        else:
+            self.ts = jnp.linspace(0.0, self.t1, 65)
         self.model = model
         self.control = control
         self.rtol = float(rtol)
