@@ -172,11 +172,12 @@ def runtime_checks_off(off: bool):
 
     `diffeqsolve` checks the sign of dt0 and the order and range of the output times
     again inside the compiled solve, by host callbacks, and an executable with host
-    callbacks is never written to JAX's persistent compilation cache. Where
-    `SimulationOptions` has made those checks on concrete values (`times_checked`; dt0 is
-    positive by construction), they are redundant, and leaving them out makes the solve
-    cacheable. equinox reads the mode from a module global at trace time (its private
-    `equinox._errors.EQX_ON_ERROR`); without it the checks stay.
+    callbacks is never written to JAX's persistent compilation cache. Where the caller
+    has made those checks on concrete values (`SimulationOptions.times_checked`, dt0
+    positive by construction; `integrate_guler` by `check_times`), they are redundant,
+    and leaving them out makes the solve cacheable. equinox reads the mode from a module
+    global at trace time (its private `equinox._errors.EQX_ON_ERROR`); without it the
+    checks stay.
 
     The checks are traced unjitted meanwhile (`branched_error_if_impl` for its jitted
     twin): the jitted one's trace cache does not key on the mode, so a check traced "off"
