@@ -270,3 +270,36 @@ def test_the_guler_solve_is_written_to_the_cache(tmp_path):
     assert proc.returncode == 0, proc.stderr
     written = sorted(_entries(cache))
     assert any(name.startswith("jit__solve-") for name in written), written
+
+
+# Two iterations of optimize_gait (ProjectedLBFGS, reverse-mode gradients through the
+# singularity event) on the rolling disk pushed by a constant torque.
+RUN_OPTIMIZE = textwrap.dedent(
+    """
+    import jax.numpy as jnp
+    import jaxsnake as js
+    from jaxsnake import optimize as opt
+
+    problem = opt.GaitProblem(js.RollingDisk(), jnp.zeros(4), jnp.zeros(4), t1=1.0,
+                              ts=jnp.array([0.0, 1.0]), control="torque")
+    gait = js.ConstantSignal(jnp.array([0.0, 0.3]))
+    opt.optimize_gait(problem, opt.TargetPose([0.2], names=("x",)), gait, max_iters=2, progress=False)
+    """
+)
+
+
+def test_an_optimisation_step_is_written_to_the_cache(tmp_path):
+    """Oracle: the cache folder. The compiled step of `optimize_gait` (a gradient through the
+    singularity event's root find) holds no host callbacks where the problem's times were checked on the
+    host, so JAX writes it (`jit__round`) to the cache."""
+    cache = tmp_path / "cache"
+    proc = subprocess.run(
+        [sys.executable, "-c", RUN_OPTIMIZE],
+        env=_env(tmp_path, cache=cache),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    written = sorted(_entries(cache))
+    assert any(name.startswith("jit__round-") for name in written), written

@@ -142,6 +142,11 @@ def test_optimize_gait_rejects_bad_input(problem):
         opt.GaitProblem(js.SnakeboardParams.gait_study(), jnp.zeros(5), jnp.zeros(5), t1=1.0, control="force")
     with pytest.raises(ValueError, match="extended"):
         opt.GaitProblem(js.SnakeboardParams.thesis(), jnp.zeros(7), jnp.zeros(7), t1=1.0, model="extended")
+    board = js.SnakeboardParams.gait_study()
+    with pytest.raises(ValueError, match="greater than t0"):
+        opt.GaitProblem(board, jnp.zeros(5), jnp.zeros(5), t1=0.0)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        opt.GaitProblem(board, jnp.zeros(5), jnp.zeros(5), t1=1.0, ts=jnp.array([0.0, 0.6, 0.3]))
 
 
 def test_drive_matches_or_beats_grid_search(problem):

@@ -13,10 +13,11 @@ import optax.tree_utils as otu
 from jaxtyping import Array, Float, Int, PyTree
 from tqdm.auto import tqdm
 
+from ..simulation import runtime_checks_off
 from ._bounds import Box
 from ._multistart import LaneRun, minimize_projected
 from ._objectives import AbstractObjective, AugmentedLagrangian, TargetPose
-from ._problem import GaitProblem
+from ._problem import GaitProblem, compiled_step_checks_off
 from ._quasi_newton import ProjectedLBFGS
 
 STOP_REASONS = (
@@ -270,7 +271,8 @@ def optimize_gait(
     step_times, timed_evals = [], 0
     for it in range(max_iters + 1):
         t_step = time.perf_counter()
-        value, gnorm, z_new, new_state, steps, grad = _step(z, opt_state, loss, optimizer)
+        with runtime_checks_off(compiled_step_checks_off(problem)):
+            value, gnorm, z_new, new_state, steps, grad = _step(z, opt_state, loss, optimizer)
         value, gnorm = float(value), float(gnorm)
         if it > 0:  # the first call compiles
             step_times.append(time.perf_counter() - t_step)

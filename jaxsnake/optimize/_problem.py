@@ -10,7 +10,7 @@ from jaxtyping import Array, Float
 
 from ..inputs import AbstractSignal, PrescribedShape, Torque
 from ..mechanics import as_float, is_concrete
-from ..simulation import Trajectory, simulate
+from ..simulation import Trajectory, check_times, simulate
 from ..systems import AbstractSystem, as_system
 
 CONTROL_KINDS = ("shape", "torque")
@@ -40,7 +40,8 @@ class GaitProblem(eqx.Module):
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters).
 
-    **Raises:** `ValueError` for an unknown model, control kind or mode.
+    **Raises:** `ValueError` for an unknown model, control kind or mode, and for t1 ≤ 0 or
+    output times outside [0, t1] or not strictly increasing.
     """
 
     system: AbstractSystem
@@ -55,6 +56,7 @@ class GaitProblem(eqx.Module):
     max_steps: int = eqx.field(static=True)
     mode: str = eqx.field(static=True)
     solver: diffrax.AbstractSolver = eqx.field(static=True)
+    times_checked: bool = eqx.field(static=True, init=False)
 
     def __init__(
         self,
@@ -96,6 +98,10 @@ class GaitProblem(eqx.Module):
             self.ts = as_float(np.linspace(0.0, float(self.t1), 65))
         else:
             self.ts = jnp.linspace(0.0, self.t1, 65)
+        check_times(0.0, self.t1, self.ts)
+        # Checked here on concrete values: the optimisers' compiled steps then leave
+        # diffrax's callback checks out, and can be cached (see `optimize_gait`).
+        self.times_checked = is_concrete(self.t1, self.ts)
         self.model = model
         self.control = control
         self.rtol = float(rtol)
@@ -157,3 +163,16 @@ class GaitProblem(eqx.Module):
             solver=self.solver,
             adjoint=adjoint,
         )
+
+
+def compiled_step_checks_off(problem: GaitProblem | None) -> bool:
+    """Whether an optimiser may trace and lower its compiled step with equinox's run-time
+    checks off (`simulation.runtime_checks_off`): where the problem's times were checked on
+    the host. With the checks in, the step holds host callbacks and JAX never caches it,
+    so every process compiled each optimisation again.
+
+    Left out with them besides the time checks: lineax's check on the 1×1 solve in the
+    implicit derivative of the event time (traced when the step is lowered), which fails
+    only where a trajectory meets the singular set tangentially. There the gradient is not
+    finite, and the optimisers stop on it as on any non-finite gradient."""
+    return problem is not None and problem.times_checked
