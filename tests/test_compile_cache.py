@@ -240,6 +240,18 @@ def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_
         jax.jit(lambda tau: final(tau, ts=np.array([0.0, 0.5, 0.25]))).lower(0.3)
 
 
+def _assert_writes_entry(tmp_path, script: str, prefix: str):
+    """Run `script` in a fresh process with an empty cache; an entry whose name starts with
+    `prefix` must be among those it writes."""
+    cache = tmp_path / "cache"
+    env = _env(tmp_path, cache=cache)
+    run = [sys.executable, "-c", script]
+    proc = subprocess.run(run, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    written = sorted(_entries(cache))
+    assert any(name.startswith(prefix) for name in written), written
+
+
 # Integrates the Landau problem's complete Hamilton–Jacobi system (Güler) once.
 RUN_GULER = textwrap.dedent(
     """
@@ -259,17 +271,7 @@ def test_the_guler_solve_is_written_to_the_cache(tmp_path):
     """Oracle: the cache folder. JAX writes no entry for an executable with host callbacks;
     `integrate_guler` checks its times on the host and leaves diffrax's callback checks out,
     so its solve (`jit__solve`) is among the entries a first run writes."""
-    cache = tmp_path / "cache"
-    proc = subprocess.run(
-        [sys.executable, "-c", RUN_GULER],
-        env=_env(tmp_path, cache=cache),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
-    written = sorted(_entries(cache))
-    assert any(name.startswith("jit__solve-") for name in written), written
+    _assert_writes_entry(tmp_path, RUN_GULER, "jit__solve-")
 
 
 # Two iterations of optimize_gait (ProjectedLBFGS, reverse-mode gradients through the
@@ -290,16 +292,6 @@ RUN_OPTIMIZE = textwrap.dedent(
 
 def test_an_optimisation_step_is_written_to_the_cache(tmp_path):
     """Oracle: the cache folder. The compiled step of `optimize_gait` (a gradient through the
-    singularity event's root find) holds no host callbacks where the problem's times were checked on the
-    host, so JAX writes it (`jit__round`) to the cache."""
-    cache = tmp_path / "cache"
-    proc = subprocess.run(
-        [sys.executable, "-c", RUN_OPTIMIZE],
-        env=_env(tmp_path, cache=cache),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
-    written = sorted(_entries(cache))
-    assert any(name.startswith("jit__round-") for name in written), written
+    singularity event's root find) holds no host callbacks where the problem's times were
+    checked on the host, so JAX writes it (`jit__round`) to the cache."""
+    _assert_writes_entry(tmp_path, RUN_OPTIMIZE, "jit__round-")
