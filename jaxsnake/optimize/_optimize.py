@@ -269,9 +269,10 @@ def optimize_gait(
     best, since_best, reason = math.inf, 0, "max_iters"
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False)
     step_times, timed_evals = [], 0
+    checks_off = compiled_step_checks_off(problem)
     for it in range(max_iters + 1):
         t_step = time.perf_counter()
-        with runtime_checks_off(compiled_step_checks_off(problem)):
+        with runtime_checks_off(checks_off):
             value, gnorm, z_new, new_state, steps, grad = _step(z, opt_state, loss, optimizer)
         value, gnorm = float(value), float(gnorm)
         if it > 0:  # the first call compiles

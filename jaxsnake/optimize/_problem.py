@@ -4,13 +4,11 @@ import warnings
 
 import diffrax
 import equinox as eqx
-import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
 from ..inputs import AbstractSignal, PrescribedShape, Torque
 from ..mechanics import as_float, is_concrete
-from ..simulation import Trajectory, check_times, simulate
+from ..simulation import Trajectory, check_times, default_output_times, simulate
 from ..systems import AbstractSystem, as_system
 
 CONTROL_KINDS = ("shape", "torque")
@@ -92,12 +90,7 @@ class GaitProblem(eqx.Module):
         self.q0 = as_float(q0)
         self.qdot0 = as_float(qdot0)
         self.t1 = as_float(t1)
-        if ts is not None:
-            self.ts = as_float(ts)
-        elif is_concrete(self.t1):  # NumPy: no eagerly compiled linspace
-            self.ts = as_float(np.linspace(0.0, float(self.t1), 65))
-        else:
-            self.ts = jnp.linspace(0.0, self.t1, 65)
+        self.ts = as_float(ts) if ts is not None else default_output_times(0.0, self.t1, 65)
         check_times(0.0, self.t1, self.ts)
         # Checked here on concrete values: the optimisers' compiled steps then leave
         # diffrax's callback checks out, and can be cached (see `optimize_gait`).

@@ -31,6 +31,7 @@ from ._hamilton_jacobi import GulerTrajectory as GulerTrajectory
 from ._hamilton_jacobi import integrate_guler as integrate_guler
 from ._options import SimulationOptions as SimulationOptions
 from ._options import check_times as check_times
+from ._options import default_output_times as default_output_times
 from ._options import runtime_checks_off as runtime_checks_off
 from ._pool import integrate_pool as integrate_pool
 from ._problem import SimulationProblem as SimulationProblem

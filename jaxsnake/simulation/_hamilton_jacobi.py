@@ -15,7 +15,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..mechanics import GulerSystem, is_concrete
-from ._options import check_times, runtime_checks_off
+from ._options import check_times, default_output_times, runtime_checks_off
 
 # Largest constraint residual accepted in an initial state (relative to 1 + |state|).
 INITIAL_RESIDUAL_TOLERANCE = 1e-8
@@ -167,8 +167,7 @@ def integrate_guler(
             f"the initial state violates the constraints (largest |constraint| = "
             f"{float(np.max(np.abs(residual))):.3g}); it must lie on the complete constraint surface"
         )
-    ts = np.linspace(t0, t1, 101) if ts is None else ts
-    ts = jnp.asarray(ts, dtype=q0.dtype)
+    ts = jnp.asarray(default_output_times(t0, t1, 101) if ts is None else ts, dtype=q0.dtype)
     check_times(t0, t1, ts)
     y0 = jnp.concatenate([q0, p0, jnp.zeros(1, q0.dtype)])
     solver = diffrax.Tsit5() if solver is None else solver

@@ -16,6 +16,15 @@ MODELS = ("extended", "nonholonomic")
 FORMULATIONS = ("lagrangian", "hamiltonian")
 
 
+def default_output_times(t0, t1, num: int):
+    """`num` evenly spaced output times on [t0, t1]: by NumPy where the times are concrete
+    (`jnp.linspace` would compile its own small programs eagerly there, a few tenths of a
+    second of every first call), else `jnp.linspace`."""
+    if is_concrete(t0, t1):
+        return as_float(np.linspace(float(t0), float(t1), num))
+    return jnp.linspace(t0, t1, num)
+
+
 def check_times(t0, t1, ts):
     """`ValueError` for non-finite or unordered times, or output times `ts` outside [t0, t1]
     or not strictly increasing (each check where its values are concrete)."""
@@ -135,18 +144,11 @@ class SimulationOptions(eqx.Module):
         # Concrete times stay concrete under a caller's trace (jit, grad of a loss): there
         # a cast would stage them as tracers, and then neither these checks nor
         # `times_checked` (a cacheable solve) would apply.
-        # Concrete default output times come from NumPy: `jnp.linspace` there would compile
-        # its own small programs eagerly, a few tenths of a second of every first call.
         concrete = is_concrete(t0, t1, ts)
         with jax.ensure_compile_time_eval() if concrete else contextlib.nullcontext():
             self.t0 = as_float(t0)
             self.t1 = as_float(t1)
-            if ts is not None:
-                self.ts = as_float(ts)
-            elif concrete:
-                self.ts = as_float(np.linspace(float(self.t0), float(self.t1), 101))
-            else:
-                self.ts = jnp.linspace(self.t0, self.t1, 101)
+            self.ts = as_float(ts) if ts is not None else default_output_times(self.t0, self.t1, 101)
         check_times(self.t0, self.t1, self.ts)
         self.stabilization = as_float(stabilization)
         self.solver = diffrax.Tsit5() if solver is None else solver
