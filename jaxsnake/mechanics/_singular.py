@@ -170,6 +170,10 @@ def singular_split(
     return SingularSplit(regular=a, singular=mu, automatic=automatic)
 
 
+# Traced once per (L, split, shape): the constraints, H₀ and their brackets call this under
+# their own transformations (jvp, vmap, jacfwd), and each call would otherwise trace L's
+# Hessian again; a transformation of the one traced program is cheaper.
+@eqx.filter_jit
 def _legendre_blocks(L: Lagrangian, split: SingularSplit, q):
     """M(q) and b(q) of p = M q̇ + b (L quadratic in q̇)."""
     zero = jnp.zeros_like(q)
@@ -212,7 +216,7 @@ def primary_constraints(L: Lagrangian, split: SingularSplit) -> PhaseFunction:
         qdot_a = jnp.linalg.solve(M[np.ix_(a, a)], p[a] - b[a])
         return p[mu] - (M[np.ix_(mu, a)] @ qdot_a + b[mu])
 
-    return constraints
+    return eqx.filter_jit(constraints)  # traced once, however many brackets take it
 
 
 def schur_complement(L: Lagrangian, split: SingularSplit, q: Float[Array, " n"]) -> Float[Array, "r r"]:
@@ -241,7 +245,7 @@ def canonical_hamiltonian(L: Lagrangian, split: SingularSplit) -> Callable:
         qdot = regular_velocities(L, split, q, p_on, qdot_singular)
         return jnp.dot(p_on, qdot) - L(q, qdot)
 
-    return H0
+    return eqx.filter_jit(H0)  # traced once, however many brackets take it
 
 
 def poisson_bracket(
