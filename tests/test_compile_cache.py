@@ -240,6 +240,33 @@ def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_
         jax.jit(lambda tau: final(tau, ts=np.array([0.0, 0.5, 0.25]))).lower(0.3)
 
 
+def test_a_solve_traced_with_the_checks_off_is_not_reused_where_they_are_needed():
+    """Oracle: diffrax's own check that `saveat.ts` increase, which runs inside the solve
+    when the times are traced. An optimiser traces its step with equinox's checks off
+    (`runtime_checks_off`); a later solve of the same shapes under another caller's jit,
+    with traced, unordered times, must still raise, and must keep its host callbacks
+    (the jitted solve is keyed on the check mode, not reused from the trace without
+    them)."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxsnake as js
+    from jaxsnake.simulation import runtime_checks_off
+
+    disk, state = js.RollingDisk(), jnp.zeros(4)
+
+    def final(ts):
+        return js.simulate(disk, state, state, t1=1.0, ts=ts, model="nonholonomic").q_final
+
+    with runtime_checks_off(True):
+        unchecked = jax.jit(lambda ts: final(ts)).lower(jnp.linspace(0.0, 1.0, 3))
+    checked = jax.jit(lambda ts: final(ts))
+    assert _host_callbacks(unchecked) == 0
+    assert _host_callbacks(checked.lower(jnp.linspace(0.0, 1.0, 3))) > 0
+    with pytest.raises(Exception, match="saveat.ts must be increasing"):
+        jax.block_until_ready(checked(jnp.array([0.0, 1.0, 0.5])))
+
+
 def _assert_writes_entry(tmp_path, script: str, prefix: str):
     """Run `script` in a fresh process with an empty cache; an entry whose name starts with
     `prefix` must be among those it writes."""

@@ -197,3 +197,14 @@ def runtime_checks_off(off: bool):
         yield
     finally:
         errors.EQX_ON_ERROR, errors.branched_error_if_impl_jit = saved
+
+
+def runtime_checks_mode() -> str:
+    """equinox's run-time check mode as a trace sees it now ("raise" by default, "off"
+    inside `runtime_checks_off(True)`). A jitted function whose trace holds such checks
+    takes it as a static argument: JAX's trace cache does not see the mode, so a trace
+    made with the checks off (inside an optimiser's step) would otherwise be reused,
+    without them, by a later call that needs them, and the other way round."""
+    import equinox._errors as errors
+
+    return str(getattr(errors, "EQX_ON_ERROR", "raise"))
