@@ -267,16 +267,17 @@ def test_a_solve_traced_with_the_checks_off_is_not_reused_where_they_are_needed(
         jax.block_until_ready(checked(jnp.array([0.0, 1.0, 0.5])))
 
 
-def _assert_writes_entry(tmp_path, script: str, prefix: str):
-    """Run `script` in a fresh process with an empty cache; an entry whose name starts with
-    `prefix` must be among those it writes."""
+def _assert_writes_entry(tmp_path, script: str, *prefixes: str):
+    """Run `script` in a fresh process with an empty cache; for each of `prefixes`, an entry
+    whose name starts with it must be among those it writes."""
     cache = tmp_path / "cache"
     env = _env(tmp_path, cache=cache)
     run = [sys.executable, "-c", script]
     proc = subprocess.run(run, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     written = sorted(_entries(cache))
-    assert any(name.startswith(prefix) for name in written), written
+    for prefix in prefixes:
+        assert any(name.startswith(prefix) for name in written), (prefix, written)
 
 
 # Integrates the Landau problem's complete Hamilton–Jacobi system (Güler) once.
@@ -301,8 +302,10 @@ def test_the_guler_solve_is_written_to_the_cache(tmp_path):
     _assert_writes_entry(tmp_path, RUN_GULER, "jit__solve-")
 
 
-# Two iterations of optimize_gait (ProjectedLBFGS, reverse-mode gradients through the
-# singularity event) on the rolling disk pushed by a constant torque.
+# One outer step of optimize_gait_constrained (two inner ProjectedLBFGS iterations of
+# optimize_gait on the augmented Lagrangian, reverse-mode gradients through the singularity
+# event) on the rolling disk pushed by a constant torque: its costs and residuals are
+# evaluated by a compiled forward run before and after the inner run.
 RUN_OPTIMIZE = textwrap.dedent(
     """
     import jax.numpy as jnp
@@ -312,13 +315,15 @@ RUN_OPTIMIZE = textwrap.dedent(
     problem = opt.GaitProblem(js.RollingDisk(), jnp.zeros(4), jnp.zeros(4), t1=1.0,
                               ts=jnp.array([0.0, 1.0]), control="torque")
     gait = js.ConstantSignal(jnp.array([0.0, 0.3]))
-    opt.optimize_gait(problem, opt.TargetPose([0.2], names=("x",)), gait, max_iters=2, progress=False)
+    opt.optimize_gait_constrained(problem, opt.TorqueEffort(), opt.TargetPose([0.2], names=("x",)), gait,
+                                  max_outer=1, max_iters=2, progress=False)
     """
 )
 
 
 def test_an_optimisation_step_is_written_to_the_cache(tmp_path):
     """Oracle: the cache folder. The compiled step of `optimize_gait` (a gradient through the
-    singularity event's root find) holds no host callbacks where the problem's times were
-    checked on the host, so JAX writes it (`jit__round`) to the cache."""
-    _assert_writes_entry(tmp_path, RUN_OPTIMIZE, "jit__round-")
+    singularity event's root find) and the compiled costs and residuals of the constrained
+    method hold no host callbacks where the problem's times were checked on the host, so JAX
+    writes them (`jit__round`, `jit__costs_and_residuals`) to the cache."""
+    _assert_writes_entry(tmp_path, RUN_OPTIMIZE, "jit__round-", "jit__costs_and_residuals-")

@@ -605,7 +605,9 @@ def optimize_gait_constrained_multistart(
     reasons = ["max_outer"] * B
     multipliers = [None] * B
     residuals = [None] * B
-    costs0, _ = _costs_and_residuals(problem, cost, constraint, _stack_gaits(gaits))
+    checks_off = compiled_step_checks_off(problem)
+    with runtime_checks_off(checks_off):  # cacheable where the times were checked (see there)
+        costs0, _ = _costs_and_residuals(problem, cost, constraint, _stack_gaits(gaits))
     rounds, per_eval, memory = 0, float("nan"), None
     for outer in range(max_outer):
         objectives = [
@@ -630,7 +632,8 @@ def optimize_gait_constrained_multistart(
             iterations[b] += res.num_iterations
             current[b] = res.gait
             final[b] = res
-        costs, cs = _costs_and_residuals(problem, cost, constraint, _stack_gaits(current))
+        with runtime_checks_off(checks_off):
+            costs, cs = _costs_and_residuals(problem, cost, constraint, _stack_gaits(current))
         costs, cs = np.asarray(costs), np.asarray(cs)
         for b in np.flatnonzero(~done):
             forward[b] += 1
