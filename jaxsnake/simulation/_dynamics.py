@@ -6,6 +6,7 @@ Models: "extended" (the thesis's L₁ with the multipliers as coordinates) and
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -152,6 +153,15 @@ def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu")
     if linear_solver == "schur":
         return rank, mechanics.block_det(K, n) / jnp.prod(jnp.linalg.norm(K, axis=-1))
     return rank, mechanics.signed_hadamard_ratio(K)
+
+
+def without_gradient(tree):
+    """`tree` with `jax.lax.stop_gradient` on its array leaves (other leaves as they are).
+
+    For what no derivative flows out of (a step size, a sign, a diagnostic): a
+    differentiated solve then does not linearize and transpose its computation at all."""
+    arrays, static = eqx.partition(tree, eqx.is_array)
+    return eqx.combine(jax.lax.stop_gradient(arrays), static)
 
 
 def shape_indices(system) -> np.ndarray:

@@ -14,7 +14,14 @@ from .. import mechanics
 from ..inputs import AbstractInput, AbstractTorque, PrescribedShape, signal_derivatives
 from ..mechanics import as_float
 from ..systems import AbstractSystem, as_system, num_coordinates
-from ._dynamics import Dynamics, model_dimension, model_lagrangian, shape_indices, singularity_indicators
+from ._dynamics import (
+    Dynamics,
+    model_dimension,
+    model_lagrangian,
+    shape_indices,
+    singularity_indicators,
+    without_gradient,
+)
 from ._events import RANK_TOLERANCE, SINGULAR_TOLERANCE
 from ._options import SimulationOptions
 
@@ -155,12 +162,14 @@ def _initial_state(system, control, q0, qdot0, p0, t0, model, formulation, linea
         y0 = jnp.concatenate([q0, mechanics.momenta(L, q0, qdot0)])
     else:
         y0 = jnp.concatenate([q0, qdot0])
-    signs = jnp.sign(jnp.stack(singularity_indicators(system, q0, linear_solver)))
-    rank, matrix = singularity_indicators(system, q0)
-    W = system.constraint_forms(q0[:n])
+    # Signs and diagnostics: nothing is differentiated through them.
+    fixed, q_, qdot_ = without_gradient((system, q0, qdot0))
+    signs = jnp.sign(jnp.stack(singularity_indicators(fixed, q_, linear_solver)))
+    rank, matrix = singularity_indicators(fixed, q_)
+    W = fixed.constraint_forms(q_[:n])
     residual = jnp.zeros((), q0.dtype)
     if model == "nonholonomic" and W.shape[0]:
-        residual = jnp.max(jnp.abs(W @ qdot0[:n])) / (1.0 + jnp.max(jnp.abs(qdot0)))
+        residual = jnp.max(jnp.abs(W @ qdot_[:n])) / (1.0 + jnp.max(jnp.abs(qdot_)))
     return InitialState(y0, signs, jnp.abs(rank), jnp.abs(matrix), residual)
 
 

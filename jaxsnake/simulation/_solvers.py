@@ -8,6 +8,8 @@ import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 
+from ._dynamics import without_gradient
+
 
 def _combine(coeffs, ks):
     """Σⱼ cⱼ kⱼ over the PyTrees kⱼ, skipping the zero coefficients (known at trace time)."""
@@ -95,5 +97,7 @@ def initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0):
     if dt0 is not None or not isinstance(controller, diffrax.AbstractAdaptiveStepSizeController):
         return dt0
     term = diffrax.ODETerm(vector_field)
+    # No derivative flows out of the step, so none is taken through its right-hand sides.
+    y0, args = without_gradient((y0, args))
     tnext, _ = controller.init(term, t0, t1, y0, None, args, solver.func, solver.error_order(term))
     return jax.lax.stop_gradient(tnext - t0)

@@ -9,7 +9,7 @@ from jaxtyping import Array, Bool, Float, Int
 from .. import mechanics
 from ..inputs import AbstractInput, AbstractTorque, PrescribedShape
 from ..systems import AbstractSystem, coordinate_index, multiplier_names, num_coordinates
-from ._dynamics import model_lagrangian
+from ._dynamics import model_lagrangian, without_gradient
 from ._events import singularity_margins, status
 
 STATUS_NAMES = (
@@ -139,7 +139,10 @@ def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Traject
     t_stop = saved_ts[last]
     y_final = saved_ys[last]
     valid = jnp.arange(ts.shape[0]) < last
-    end = status(code, *singularity_margins(system, y_final, N, problem.signs, o.linear_solver))
+    # The status is an integer: no derivative is taken through the final margins.
+    end = status(
+        code, *singularity_margins(*without_gradient((system, y_final)), N, problem.signs, o.linear_solver)
+    )
     ys = jnp.where(valid[:, None], saved_ys[:-1], problem.y0)
     L = model_lagrangian(system, o.model)
     n = num_coordinates(system)
