@@ -12,7 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..simulation import runtime_checks_off
 from ._problem import compiled_step_checks_off
 from ._quasi_newton import (
     FROZEN,
@@ -167,13 +166,12 @@ def minimize_projected(
     gtol_j, max_iters_j = jnp.asarray(gtol, float), jnp.asarray(max_iters, jnp.int32)
 
     runs = [None if fz else LaneRun([], [], [], [], [], "running", 0, 0) for fz in frozen]
-    checks_off = compiled_step_checks_off(problem)
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False, file=sys.stderr)
     times, rounds = [], 0
     while True:
         t = time.perf_counter()
         try:
-            with runtime_checks_off(checks_off):
+            with compiled_step_checks_off(problem):
                 state, accepted = _round(
                     problem, objectives, layout, fulls_j, state, lower_j, upper_j, opts, gtol_j, max_iters_j
                 )

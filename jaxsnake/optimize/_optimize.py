@@ -13,7 +13,6 @@ import optax.tree_utils as otu
 from jaxtyping import Array, Float, Int, PyTree
 from tqdm.auto import tqdm
 
-from ..simulation import runtime_checks_off
 from ._bounds import Box
 from ._multistart import LaneRun, minimize_projected
 from ._objectives import AbstractObjective, AugmentedLagrangian, TargetPose
@@ -269,10 +268,9 @@ def optimize_gait(
     best, since_best, reason = math.inf, 0, "max_iters"
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False)
     step_times, timed_evals = [], 0
-    checks_off = compiled_step_checks_off(problem)
     for it in range(max_iters + 1):
         t_step = time.perf_counter()
-        with runtime_checks_off(checks_off):
+        with compiled_step_checks_off(problem):
             value, gnorm, z_new, new_state, steps, grad = _step(z, opt_state, loss, optimizer)
         value, gnorm = float(value), float(gnorm)
         if it > 0:  # the first call compiles
@@ -605,8 +603,7 @@ def optimize_gait_constrained_multistart(
     reasons = ["max_outer"] * B
     multipliers = [None] * B
     residuals = [None] * B
-    checks_off = compiled_step_checks_off(problem)
-    with runtime_checks_off(checks_off):  # cacheable where the times were checked (see there)
+    with compiled_step_checks_off(problem):  # cacheable where the times were checked
         costs0, _ = _costs_and_residuals(problem, cost, constraint, _stack_gaits(gaits))
     rounds, per_eval, memory = 0, float("nan"), None
     for outer in range(max_outer):
@@ -632,7 +629,7 @@ def optimize_gait_constrained_multistart(
             iterations[b] += res.num_iterations
             current[b] = res.gait
             final[b] = res
-        with runtime_checks_off(checks_off):
+        with compiled_step_checks_off(problem):
             costs, cs = _costs_and_residuals(problem, cost, constraint, _stack_gaits(current))
         costs, cs = np.asarray(costs), np.asarray(cs)
         for b in np.flatnonzero(~done):

@@ -8,7 +8,7 @@ from jaxtyping import Array, Float
 
 from ..inputs import AbstractSignal, PrescribedShape, Torque
 from ..mechanics import as_float, is_concrete
-from ..simulation import Trajectory, check_times, default_output_times, simulate
+from ..simulation import Trajectory, check_times, default_output_times, runtime_checks_off, simulate
 from ..systems import AbstractSystem, as_system
 
 CONTROL_KINDS = ("shape", "torque")
@@ -158,14 +158,14 @@ class GaitProblem(eqx.Module):
         )
 
 
-def compiled_step_checks_off(problem: GaitProblem | None) -> bool:
-    """Whether an optimiser may trace and lower its compiled step with equinox's run-time
-    checks off (`simulation.runtime_checks_off`): where the problem's times were checked on
-    the host. With the checks in, the step holds host callbacks and JAX never caches it,
-    so every process compiled each optimisation again.
+def compiled_step_checks_off(problem: GaitProblem | None):
+    """The context an optimiser traces and lowers its compiled step in: equinox's run-time
+    checks off (`simulation.runtime_checks_off`) where the problem's times were checked on
+    the host, else unchanged. With the checks in, the step holds host callbacks and JAX
+    never caches it, so every process compiled each optimisation again.
 
     Left out with them besides the time checks: lineax's check on the 1×1 solve in the
     implicit derivative of the event time (traced when the step is lowered), which fails
     only where a trajectory meets the singular set tangentially. There the gradient is not
     finite, and the optimisers stop on it as on any non-finite gradient."""
-    return problem is not None and problem.times_checked
+    return runtime_checks_off(problem is not None and problem.times_checked)
