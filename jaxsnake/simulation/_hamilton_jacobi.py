@@ -15,7 +15,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..mechanics import GulerSystem, is_concrete
-from ._options import check_times, default_output_times, runtime_checks_off
+from ._options import check_times, checks_key, default_output_times, runtime_checks_off
 
 # Largest constraint residual accepted in an initial state (relative to 1 + |state|).
 INITIAL_RESIDUAL_TOLERANCE = 1e-8
@@ -80,10 +80,11 @@ def _constraints(system, q, p):
 
 
 @eqx.filter_jit
-def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, times_checked: bool):
+def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, checks: str):
     # diffrax's own time checks are host callbacks, which keep the solve out of the
-    # persistent cache; where the times were checked on the host they are left out.
-    with runtime_checks_off(times_checked):
+    # persistent cache; where the times were checked on the host they are left out
+    # (`checks` = `checks_key(...)`, the static key of this trace).
+    with runtime_checks_off(checks == "off"):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(field),
             solver,
@@ -174,7 +175,7 @@ def integrate_guler(
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     out_ts, ys, q, v, c, result, steps = _solve(
         _Field(system, times), y0, jnp.asarray(t0, q0.dtype), jnp.asarray(t1, q0.dtype), ts, solver,
-        controller, max_steps, is_concrete(ts),
+        controller, max_steps, checks_key(is_concrete(ts)),
     )  # fmt: skip
     return GulerTrajectory(
         ts=out_ts, q=q, p=ys[:, n : 2 * n], z=ys[:, 2 * n], time_velocities=v, constraints=c,

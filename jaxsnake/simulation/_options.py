@@ -208,3 +208,10 @@ def runtime_checks_mode() -> str:
     import equinox._errors as errors
 
     return str(getattr(errors, "EQX_ON_ERROR", "raise"))
+
+
+def checks_key(times_checked: bool) -> str:
+    """The check mode a solve is traced in, as the static key of its jitted function: "off"
+    where its times were checked on the host (it leaves diffrax's checks out, under
+    `runtime_checks_off`), else `runtime_checks_mode()`."""
+    return "off" if times_checked else runtime_checks_mode()

@@ -7,7 +7,7 @@ import equinox as eqx
 
 from ..inputs import AbstractInput
 from ._events import end_code, singularity_event
-from ._options import SimulationOptions, runtime_checks_mode, runtime_checks_off
+from ._options import SimulationOptions, checks_key, runtime_checks_off
 from ._problem import (
     SimulationProblem,
     check_initial_state,
@@ -76,7 +76,7 @@ def simulate(
     options = SimulationOptions(**options)
     system, q0, qdot0, p0 = checked_arguments(system, q0, qdot0, p0, control, options)
     trajectory, state = solve_initial_value_problem(
-        system, control, q0, qdot0, p0, options, _checks_key(options)
+        system, control, q0, qdot0, p0, options, checks_key(options.times_checked)
     )
     check_initial_state(state, options)
     return trajectory
@@ -88,7 +88,7 @@ def solve_initial_value_problem(system, control, q0, qdot0, p0, options: Simulat
     integration from it, in one compiled program (one compilation and one cache entry on a
     first call, not two). The caller checks the initial state's diagnostics afterwards
     (`check_initial_state`); where they fail, the trajectory is discarded unread. `checks`
-    is `_checks_key(options)` (a static key: see `runtime_checks_mode`)."""
+    is `checks_key(options.times_checked)` (a static key: see `runtime_checks_mode`)."""
     state = initial_state(system, control, q0, qdot0, p0, options)
     return _integrate(problem_from(system, control, state, options), checks), state
 
@@ -97,13 +97,7 @@ def integrate(problem: SimulationProblem) -> Trajectory:
     """The `Trajectory` of a checked problem, by `diffrax.diffeqsolve` with
     `SaveAt(ts=ts, t1=True)` and the singularity event (compiled once per problem
     structure and check mode, `runtime_checks_mode`)."""
-    return _integrate(problem, _checks_key(problem.options))
-
-
-def _checks_key(options: SimulationOptions) -> str:
-    """The check mode the solve is traced in: "off" where the times were checked on the
-    host (the solve leaves diffrax's checks out), else equinox's current mode."""
-    return "off" if options.times_checked else runtime_checks_mode()
+    return _integrate(problem, checks_key(problem.options.times_checked))
 
 
 @eqx.filter_jit
