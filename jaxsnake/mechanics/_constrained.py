@@ -27,9 +27,17 @@ def extended_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int
 
     def L1(Q, Qdot):
         q, qdot, lamdot = Q[:n], Qdot[:n], Qdot[n:]
-        return L(q, qdot) + jnp.dot(lamdot, constraint_forms(q) @ qdot)
+        return L(q, qdot) + jnp.sum(lamdot * forms_times(constraint_forms(q), qdot))
 
     return L1
+
+
+def forms_times(W: Float[Array, "k n"], qdot: Float[Array, " n"]) -> Float[Array, " k"]:
+    """W q̇ as a product and a row sum, not a `dot_general`: under `vmap` and autodiff's
+    tangent batches XLA:CPU turns W q̇ into matrix products across the lanes of a batch,
+    which it hands to Eigen, and a loop containing an Eigen call is not compiled into a
+    single kernel (see `jaxsnake.simulation._pool._write_rows`)."""
+    return jnp.sum(W * qdot, axis=-1)
 
 
 def constraint_drift(
@@ -40,7 +48,7 @@ def constraint_drift(
     **Arguments:** `constraint_forms(q)` of shape `(k, n)`; `q`, `qdot` of shape `(n,)`.
     **Returns:** shape `(k,)`, by one `jax.jvp`.
     """
-    _, drift = jax.jvp(lambda q_: constraint_forms(q_) @ qdot, (q,), (qdot,))
+    _, drift = jax.jvp(lambda q_: forms_times(constraint_forms(q_), qdot), (q,), (qdot,))
     return drift
 
 
@@ -107,7 +115,7 @@ def lagrange_dalembert(
     if constraint_forms is not None:
         W = constraint_forms(q)
         rows.append(W)
-        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * (W @ qdot))
+        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * forms_times(W, qdot))
     if prescribed is not None:
         rows.append(prescribed[0])
         rhs.append(prescribed[1])

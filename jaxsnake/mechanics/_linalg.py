@@ -52,7 +52,10 @@ def solve_unpivoted(
         det = det * pivot
         if k + 1 < n:
             factors = Ab[k + 1 :, k] / pivot
-            Ab = Ab.at[k + 1 :, k:].add(-factors[:, None] * Ab[k, k:][None, :])
+            # the row update by concatenation, not `.at[].add` (the same values): a
+            # scatter would keep a loop around this solve from being one XLA:CPU kernel
+            below = Ab[k + 1 :, k:] - factors[:, None] * Ab[k, k:][None, :]
+            Ab = jnp.concatenate([Ab[: k + 1], jnp.concatenate([Ab[k + 1 :, :k], below], axis=1)])
     U, Y = Ab[:, :n], Ab[:, n:]
     X = [None] * n
     for i in reversed(range(n)):

@@ -58,6 +58,37 @@ def _zeros(shape):
     return jnp.zeros(shape.shape, shape.dtype)
 
 
+def _write_rows(buffer, index, values):
+    """`buffer.at[index].set(values)`: lane i writes `values[i]` at `buffer[index_i]`,
+    where `index` is a tuple of (L,) integer arrays addressing the leading axes of
+    `buffer` (lanes with nothing to write all address the spare row, where the last
+    one wins).
+
+    On a CPU the writes are a loop of `dynamic_update_slice`s, not a scatter: XLA:CPU
+    compiles a while loop without scatters (and without custom calls) into a single
+    kernel (its small-while-loop hoisting, see `jaxsnake.xla_cpu_defaults`), and a
+    scatter in the pool's body would keep its ~700 fusions separate kernels. Elsewhere
+    (a GPU) the scatter is the parallel write."""
+    values = jnp.asarray(values, buffer.dtype)
+    lanes = values.shape[0]
+
+    def scatter(buffer, index, values):
+        return buffer.at[index].set(values)
+
+    def loop(buffer, index, values):
+        index = tuple(jnp.asarray(ix, jnp.int32) for ix in index)
+        trailing = (jnp.zeros((), jnp.int32),) * (buffer.ndim - len(index))
+
+        def write(i, b):
+            start = tuple(ix[i] for ix in index) + trailing
+            update = jnp.reshape(values[i], (1,) * len(index) + values.shape[1:])
+            return jax.lax.dynamic_update_slice(b, update, start)
+
+        return jax.lax.fori_loop(0, lanes, write, buffer)
+
+    return jax.lax.platform_dependent(buffer, index, values, cpu=loop, default=scatter)
+
+
 def _clip_floor(t1):
     # diffeqsolve rounds a step end within 100 ULPs of t1 to t1
     floor = t1
@@ -229,8 +260,9 @@ class _Pool:
             now = pending(k)
             t = ts[jnp.minimum(k, T - 1)]
             rows = jnp.where(now, lanes.e, Q)
-            out_ts = out_ts.at[rows, k].set(t)
-            out_ys = out_ys.at[rows, k].set(jax.vmap(self.interpolate)(lanes.last, t))
+            column = jnp.broadcast_to(k, rows.shape)
+            out_ts = _write_rows(out_ts, (rows, column), jnp.broadcast_to(t, rows.shape))
+            out_ys = _write_rows(out_ys, (rows, column), jax.vmap(self.interpolate)(lanes.last, t))
             return k + now.astype(jnp.int32), out_ts, out_ys
 
         k, out_ts, out_ys = jax.lax.while_loop(
@@ -252,6 +284,29 @@ class _Pool:
         )
         return sol.value, self.interpolate(last, sol.value), sol.result == optx.RESULTS.successful
 
+    def locate_all(self, hit, last, t_end, y_end):
+        """`locate` for the elements that were `hit` (the others keep `t_end`, `y_end`).
+        On a CPU one element after the other, only where hit (the loop is one XLA:CPU
+        kernel, and the root find's iterations are not run for every element); elsewhere
+        a `vmap` over all of them."""
+        Q = hit.shape[0]
+
+        def everywhere(hit, last, t_end, y_end):
+            return jax.vmap(self.locate)(jnp.arange(Q), last)
+
+        def where_hit(hit, last, t_end, y_end):
+            def one(e, carry):
+                t_root, y_root, found = carry
+                here = jax.tree.map(lambda x: x[e], last)
+                t, y, ok = jax.lax.cond(
+                    hit[e], lambda: self.locate(e, here), lambda: (t_root[e], y_root[e], found[e])
+                )
+                return t_root.at[e].set(t), y_root.at[e].set(y), found.at[e].set(ok)
+
+            return jax.lax.fori_loop(0, Q, one, (t_end, y_end, jnp.ones(Q, bool)))
+
+        return jax.lax.platform_dependent(hit, last, t_end, y_end, cpu=where_hit, default=everywhere)
+
     def finish(self, lane: Lane):
         """The final time, state and end code of a lane whose element has ended (an
         event is located after the loop)."""
@@ -268,15 +323,17 @@ class _Pool:
         rows = jnp.where(ended, lanes.e, Q)
         last = ends.last
         if self.condition is not None:
-            last = jax.tree.map(lambda b, x: b.at[rows].set(x), ends.last, lanes.last)
+            last = jax.tree.map(lambda b, x: _write_rows(b, (rows,), x), ends.last, lanes.last)
         ends = Ends(
-            t=ends.t.at[rows].set(t_end),
-            y=ends.y.at[rows].set(y_end),
-            code=ends.code.at[rows].set(code),
-            accepted=ends.accepted.at[rows].set(lanes.accepted),
+            t=_write_rows(ends.t, (rows,), t_end),
+            y=_write_rows(ends.y, (rows,), y_end),
+            code=_write_rows(ends.code, (rows,), code),
+            accepted=_write_rows(ends.accepted, (rows,), lanes.accepted),
             last=last,
         )
-        following = state.queued + jnp.cumsum(ended) - 1
+        # a scan, not `cumsum`: XLA:CPU lowers that to a reduce-window, which (like a
+        # scatter) keeps the loop from being compiled into one kernel
+        following = state.queued + jax.lax.associative_scan(jnp.add, ended.astype(jnp.int32)) - 1
         following = jnp.where(following < self.count, following, Q)
         fresh = jax.vmap(self.start)(following)
         return dataclasses.replace(
@@ -373,7 +430,7 @@ def integrate_pool(
         last = jax.tree.map(lambda x: x[:Q], ends.last)
         t_root, y_root, found = jax.lax.cond(
             jnp.any(hit),
-            lambda: jax.vmap(pool.locate)(jnp.arange(Q), last),
+            lambda: pool.locate_all(hit, last, t_end, y_end),
             lambda: (t_end, y_end, jnp.ones(Q, bool)),
         )
         t_end = jnp.where(hit, t_root, t_end)
