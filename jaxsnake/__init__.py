@@ -13,6 +13,11 @@ concept.
 A plain import writes nothing to disk. `jaxsnake.enable_compilation_cache()` switches on
 JAX's persistent compilation cache in a per-user directory (the CLI and the notebooks call
 it); `JAXSNAKE_CACHE_DIR=PATH` switches it on at import, `JAXSNAKE_CACHE_DIR=off` never.
+
+The import also adds one option to `XLA_FLAGS` (unless `JAXSNAKE_LOOP_KERNELS=off`, or
+`XLA_FLAGS` sets XLA's backend extra options already, or JAX's backends have started):
+XLA:CPU then compiles loops such as the batch pool's into single kernels
+(`jaxsnake.loop_kernels()` says whether it is in effect; details in `jaxsnake._xla`).
 """
 
 import os as _os
@@ -22,6 +27,9 @@ import jax as _jax
 if _os.environ.get("JAXSNAKE_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
+# Importing `_xla` sets XLA:CPU's loop kernels up (before any backend starts;
+# JAXSNAKE_LOOP_KERNELS=off leaves XLA_FLAGS alone).
+from . import _xla as _xla
 from ._version import __version__ as __version__
 
 # isort: off
@@ -107,6 +115,9 @@ from .systems import SINGULAR_EXAMPLES as SINGULAR_EXAMPLES
 from . import _cache as _cache
 from ._cache import default_cache_dir as default_cache_dir
 from ._cache import enable_compilation_cache as enable_compilation_cache
+
+# --- XLA:CPU loop kernels (set at import) ---
+from ._xla import loop_kernels as loop_kernels
 
 # The former module `jaxsnake.controllability` (now part of `jaxsnake.analysis`).
 controllability = analysis

@@ -22,6 +22,7 @@ LAYER = {
     "_files": 0,  # atomic file writes: standard library only
     "_version": 0,
     "_cache": 0,  # JAX's persistent compilation cache: jax only
+    "_xla": 0,  # XLA:CPU's loop kernels (XLA_FLAGS at import): jax only
     "mechanics": 0,
     "inputs": 1,
     "systems": 2,

@@ -19,6 +19,7 @@ What lives where (one concept a file):
 Knows mechanics, systems and inputs; nothing of optimisation or plotting.
 """
 
+from ._batch import default_lanes as default_lanes
 from ._batch import simulate_batch as simulate_batch
 from ._dynamics import FORMULATIONS as FORMULATIONS
 from ._dynamics import MODELS as MODELS

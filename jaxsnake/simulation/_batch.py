@@ -32,6 +32,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from .._xla import loop_kernels
 from ..inputs import AbstractInput
 from ..mechanics import as_float
 from ._events import SINGULARITY_ROOT_FINDER, singularity_condition
@@ -57,7 +58,26 @@ DEFAULT_CHUNK_SIZE = 1024
 the number of devices)."""
 
 DEFAULT_LANES = 32
-"""Elements each device integrates at once (its pool's lanes, see `integrate_pool`)."""
+"""Elements each device integrates at once (its pool's lanes, see `integrate_pool`),
+where the pool's loop runs as XLA's usual kernels (a GPU; a CPU without loop kernels)."""
+
+CPU_LOOP_KERNEL_LANES = 1
+"""Lanes of each CPU device's pool where XLA:CPU compiles the pool's loop into one
+kernel (`jaxsnake.loop_kernels()`): a step then costs its arithmetic, which grows with
+the lanes, instead of ~730 kernel dispatches, which did not; one lane a device (the
+elements one after the other, as a numba loop runs them) was the fastest and the
+quickest to compile (thesis benchmark, 2 devices: 1,934 and 2,414 traj/s on its two sets
+against 1,650 and 1,989 with 4 lanes and 1,371 and 1,722 with 32; compile 19 s, 38 s
+and 72 s)."""
+
+
+def default_lanes(devices) -> int:
+    """`CPU_LOOP_KERNEL_LANES` where every device is a CPU and loop kernels are on, else
+    `DEFAULT_LANES`."""
+    if loop_kernels() and all(d.platform == "cpu" for d in devices):
+        return CPU_LOOP_KERNEL_LANES
+    return DEFAULT_LANES
+
 
 _AXIS = "batch"
 
@@ -243,7 +263,7 @@ def simulate_batch(
     progress: bool = True,
     devices: Sequence[jax.Device] | None = None,
     cost_hint=None,
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
     **options,
 ) -> Trajectory:
     """Simulate a batch of trajectories, each as `jaxsnake.simulate` would, jit-compiled
@@ -273,9 +293,11 @@ def simulate_batch(
       rounded up to a multiple of the number of devices; it bounds the memory of the
       outputs. The last chunk is padded (and the padding skipped), so one compilation
       serves every chunk.
-    - `lanes`: trajectories each device integrates at once (default `DEFAULT_LANES`).
-      More lanes amortise the per-step overhead; at the end of a chunk the last few
-      running elements move to a pool of `lanes // 8`.
+    - `lanes`: trajectories each device integrates at once (default `default_lanes`:
+      one on CPUs with loop kernels, `jaxsnake.loop_kernels()`, else `DEFAULT_LANES`).
+      Where each kernel is dispatched on its own (a GPU), more lanes amortise the
+      per-step overhead; at the end of a chunk the last few running elements move to a
+      pool of `lanes // 8`.
     - `progress`: a tqdm progress bar on the host, advanced after each chunk.
     - `devices`: the devices to shard each chunk over (default `jax.devices()`: every
       GPU of a machine, or every device of every host after `jax.distributed.initialize`;
@@ -320,7 +342,7 @@ def simulate_batch(
         raise ValueError("simulate_batch needs the final time t1=")
     if chunk_size is not None and (int(chunk_size) != chunk_size or chunk_size < 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    if isinstance(lanes, bool) or int(lanes) != lanes or lanes < 1:
+    if lanes is not None and (isinstance(lanes, bool) or int(lanes) != lanes or lanes < 1):
         raise ValueError(f"lanes must be a positive integer, got {lanes!r}")
     options = SimulationOptions(**options)
     args = dict(
@@ -336,6 +358,7 @@ def simulate_batch(
 
     mesh = _make_mesh(devices)
     ndev = mesh.devices.size
+    lanes = default_lanes(mesh.devices.flat) if lanes is None else int(lanes)
     chunk = min(B, DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size))
     chunk = ndev * math.ceil(chunk / ndev)
 

@@ -66,7 +66,7 @@ def _write_rows(buffer, index, values):
 
     On a CPU the writes are a loop of `dynamic_update_slice`s, not a scatter: XLA:CPU
     compiles a while loop without scatters (and without custom calls) into a single
-    kernel (its small-while-loop hoisting, see `jaxsnake.xla_cpu_defaults`), and a
+    kernel (its small-while-loop hoisting, see `jaxsnake._xla`), and a
     scatter in the pool's body would keep its ~700 fusions separate kernels. Elsewhere
     (a GPU) the scatter is the parallel write."""
     values = jnp.asarray(values, buffer.dtype)
