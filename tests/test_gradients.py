@@ -143,10 +143,12 @@ def test_reverse_mode_matches_finite_differences(name):
     _assert_close(ad, fd)
 
 
-def test_forward_mode_matches_finite_differences():
+@pytest.mark.parametrize("linear_solver", ["lu", "schur"])
+def test_forward_mode_matches_finite_differences(linear_solver):
     """Forward mode (`jax.jacfwd` through `diffrax.ForwardMode`), the cheaper route for few
-    parameters, on the gait's six parameters of the nonholonomic shape case. Oracle:
-    central finite differences, relative error ≤ 1e-5."""
+    parameters, on the gait's six parameters of the nonholonomic shape case, with either
+    saddle-point solve (`GaitProblem(linear_solver=)`; "schur" leaves no LAPACK call in the
+    loop). Oracle: central finite differences, relative error ≤ 1e-5."""
     problem, gait, _, _, _ = _nonholonomic_shape_case()
     forward = GaitProblem(
         problem.system,
@@ -157,7 +159,9 @@ def test_forward_mode_matches_finite_differences():
         rtol=TOL,
         atol=TOL,
         mode="forward",
+        linear_solver=linear_solver,
     )
+    assert forward.linear_solver == linear_solver
     objective = _objective(False)
     flat, unravel = ravel_pytree(gait)
 

@@ -147,6 +147,8 @@ def test_optimize_gait_rejects_bad_input(problem):
         opt.GaitProblem(board, jnp.zeros(5), jnp.zeros(5), t1=0.0)
     with pytest.raises(ValueError, match="strictly increasing"):
         opt.GaitProblem(board, jnp.zeros(5), jnp.zeros(5), t1=1.0, ts=jnp.array([0.0, 0.6, 0.3]))
+    with pytest.raises(ValueError, match="linear_solver must be one of"):
+        opt.GaitProblem(board, jnp.zeros(5), jnp.zeros(5), t1=1.0, linear_solver="cholesky")
 
 
 def test_drive_matches_or_beats_grid_search(problem):
