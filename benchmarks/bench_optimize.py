@@ -122,6 +122,40 @@ def gradient_cost(task):
     return t["gradient"] / t["forward"], t["forward"]
 
 
+def reverse_gradient_rows(problem) -> list[dict]:
+    """Issue 10 §3: one reverse-mode gradient of the drive task (x(4π) by
+    `jax.value_and_grad`, 3 gait parameters) against a forward run with the default
+    settings, interleaved in one process; and the same with `linear_solver="schur"`,
+    whose integration loop XLA:CPU compiles into one kernel under loop kernels."""
+    schur = dataclasses.replace(problem, linear_solver="schur")
+
+    def x_final(p):
+        return lambda a: p.simulate(tasks.drive_task_gait(a[0], a[1], a[2])).q_final[0]
+
+    fns = dict(
+        forward=jax.jit(x_final(problem)),
+        gradient=jax.jit(jax.value_and_grad(x_final(problem))),
+        forward_schur=jax.jit(x_final(schur)),
+        gradient_schur=jax.jit(jax.value_and_grad(x_final(schur))),
+    )
+    a = jnp.array([1.2, 0.6, 0.3])
+    t = _interleaved_medians(fns, a)
+    g, gs = np.asarray(fns["gradient"](a)[1]), np.asarray(fns["gradient_schur"](a)[1])
+    note = f"forward {1e3 * t['forward']:.2f} ms, LU (the default); loop kernels {js.loop_kernels()}"
+    return [
+        dict(figure="drive: reverse-mode gradient / forward run (default settings)",
+             value=t["gradient"] / t["forward"], unit="x", reference=3.0, reference_name="target",
+             better="lower"),
+        dict(figure="drive: reverse-mode gradient, linear_solver='schur' / the default forward run",
+             value=t["gradient_schur"] / t["forward"], unit="x", reference=3.0, reference_name=note,
+             better="lower"),
+        dict(figure="drive: the same gradient / its own forward run (schur)",
+             value=t["gradient_schur"] / t["forward_schur"], unit="x", reference=None,
+             reference_name=f"schur forward {1e3 * t['forward_schur']:.2f} ms; "
+             f"max |grad_schur - grad_lu| {np.max(np.abs(gs - g)):.1e}", better="lower"),
+    ]  # fmt: skip
+
+
 def run_gradient(task, max_iters):
     t = time.perf_counter()
     res = opt.optimize_gait(
@@ -288,6 +322,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="small budgets")
     ap.add_argument("--json", action="store_true", help="print the rows as one JSON line")
+    ap.add_argument("--gradients-only", action="store_true", help="only the reverse-mode gradient rows")
     ap.add_argument(
         "--out", type=Path, default=Path(__file__).resolve().parent, help="folder of convergence.png"
     )
@@ -301,7 +336,13 @@ def main():
     if cma is None:
         print("cma is not installed: pip install 'jaxsnake[bench]' for the CMA-ES reference", file=sys.stderr)
     problem = tasks.task_problem(33 if quick else 65)
-    rows = []
+    rows = reverse_gradient_rows(problem)
+    for row in rows:
+        print(f"{row['figure']}: {row['value']:.2f}x ({row['reference_name']})", flush=True)
+    if args.gradients_only:
+        if args.json:
+            print(json.dumps(rows))
+        return
     results = {}
     # drive has 3 parameters: its gradient is cheapest in forward mode (jacfwd); park's 12
     # are cheaper in reverse mode (the default). Each gradient is counted at its measured cost.
