@@ -26,8 +26,10 @@ one JSON line for `jaxsnake bench`). It makes one host device per CPU core
 import os
 import sys
 
-if "jax" not in sys.modules:
-    os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
+if "jax" not in sys.modules and "device_count" not in os.environ.get("XLA_FLAGS", ""):
+    # added to flags already set (`import jaxsnake` in a parent adds its loop-kernel option)
+    _flags = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = f"{_flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
 
 import argparse  # noqa: E402
 import platform  # noqa: E402
@@ -125,7 +127,7 @@ def end_difference(q_ref, ok_ref, traj) -> tuple[float, int]:
 
 
 def run(
-    quick: bool = False, chunk_size: int = 1024, lanes: int = 32, scipy_every: int | None = None
+    quick: bool = False, chunk_size: int = 1024, lanes: int | None = None, scipy_every: int | None = None
 ) -> list[dict]:
     """The figures of this benchmark, each next to its reference where there is one."""
     warnings.simplefilter("ignore", js.PhysicalityWarning)
@@ -223,6 +225,23 @@ def run(
                 hand_step_us=1e6 * float(refs[f"hand_{k}_seconds"]) * threads / (evals / 12),
             )  # fmt: skip
 
+    # The single-lane step (what a heavy tail costs): the costliest condition alone, on
+    # one lane of one device, against the hand-coded loop's core time per DOP853 step
+    heavy = int(np.argmax(steps))
+    one_lane = dict(kw, devices=jax.devices()[:1], lanes=1, progress=False)
+    timed(lambda: js.simulate_batch(params, q0[heavy : heavy + 1], qdot0[heavy : heavy + 1], **one_lane))
+    tr_heavy, t_heavy = timed(
+        lambda: js.simulate_batch(params, q0[heavy : heavy + 1], qdot0[heavy : heavy + 1], **one_lane)
+    )
+    heavy_steps = int(np.asarray(tr_heavy.num_steps)[0])
+    single_lane_us = 1e6 * t_heavy / heavy_steps
+    if "bench ICs" in ref_info:
+        rows.append(
+            dict(figure=f"single-lane step, us ({heavy_steps} steps of the costliest condition)",
+                 value=single_lane_us, unit="us", reference=ref_info["bench ICs"]["hand_step_us"],
+                 reference_name="hand-coded CyRK loop, core time per DOP853 step", better="lower")
+        )  # fmt: skip
+
     # One trajectory after compilation: `simulate`, and a batch of one.
     # what `simulate` of one board costs with the stock Dopri8 (the unrolled stages pay
     # off in batches; for one trajectory they run slower on this CPU)
@@ -269,7 +288,9 @@ def run(
         scipy_capped=int(sum(ys is None for ys, _ in scipy_runs)),
         scipy_rhs_evaluations=int(sum(nfev for _, nfev in scipy_runs)),
         chunk_size=chunk_size,
-        lanes=lanes,
+        lanes=lanes if lanes is not None else js.simulation.default_lanes(jax.devices()),
+        loop_kernels=js.loop_kernels(),
+        single_lane_step_us=single_lane_us,
         solver="UnrolledRungeKutta(Dopri8), linear_solver='schur', cost_hint='speed', pool of lanes",
         references=ref_info,
     )
@@ -283,7 +304,9 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="256 trajectories instead of 1024")
     parser.add_argument("--chunk-size", type=int, default=1024)
-    parser.add_argument("--lanes", type=int, default=32, help="lanes of each device's pool")
+    parser.add_argument(
+        "--lanes", type=int, default=None, help="lanes of each device's pool (default: default_lanes)"
+    )
     parser.add_argument("--scipy-every", type=int, default=None, help="time SciPy on every k-th condition")
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
     args = parser.parse_args(argv)

@@ -160,9 +160,7 @@ def _batch():
     )
     assert len(jax.devices()) == 2, jax.devices()
     return lambda: (
-        js.simulate_batch(
-            params, q0, qdot0, chunk_size=64, lanes=32, cost_hint="speed", progress=False, **kw
-        ).q
+        js.simulate_batch(params, q0, qdot0, chunk_size=64, cost_hint="speed", progress=False, **kw).q
     )
 
 
