@@ -59,30 +59,83 @@ def test_scatter_free_row_writes_equal_numpy_assignment_bit_for_bit():
     np.testing.assert_array_equal(np.asarray(ends)[[1, 3, 4, 5]], 0.0)
 
 
-@pytest.mark.skipif(not js.loop_kernels(), reason="loop kernels switched off (JAXSNAKE_LOOP_KERNELS)")
-@pytest.mark.parametrize("lanes", [1, 4])
-def test_the_pools_loops_are_single_kernels_on_cpu(monkeypatch, lanes):
-    """The Chaplygin sleigh under the Schur solve with its event: every while loop of the
-    compiled chunk (one pool, or a pool of 4 narrowing to 1, the event's root finds) is
-    inside a call XLA:CPU emits as one kernel. A scatter, a sort, a custom call or an
-    Eigen matrix product in a loop would leave it a while of separate kernels."""
+def _loops_outside_kernels(text: str) -> list[str]:
+    """The computations of XLA's compiled module that hold a while loop and are not
+    inside a call that XLA:CPU emits as one kernel (`xla_cpu_small_call`)."""
+    comps, name = {}, None
+    for line in text.splitlines():
+        header = re.match(r"^(?:ENTRY )?%?([\w.\-]+) .*\{$", line)
+        if header:
+            name = header.group(1)
+            comps[name] = []
+        elif name is not None:
+            comps[name].append(line)
+
+    def callees(lines):
+        out = set()
+        for line in lines:
+            out |= set(re.findall(r"(?:to_apply|body|condition|calls)=%?([\w.\-]+)", line))
+            for branches in re.findall(r"branch_computations=\{([^}]*)\}", line):
+                out |= {b.strip().lstrip("%") for b in branches.split(",")}
+        return out
+
+    kernels = [
+        re.search(r"to_apply=%?([\w.\-]+)", line).group(1)
+        for lines in comps.values()
+        for line in lines
+        if 'xla_cpu_small_call="true"' in line
+    ]
+    inside, stack = set(), list(kernels)
+    while stack:
+        c = stack.pop()
+        if c not in inside:
+            inside.add(c)
+            stack += list(callees(comps.get(c, [])))
+    assert kernels, "no computation was compiled into a single kernel"
+    return sorted({c for c, lines in comps.items() if c not in inside and any(" while(" in x for x in lines)})
+
+
+def _compiled_chunk(monkeypatch, *args, **kwargs) -> str:
+    """XLA's compiled program of the chunk that `simulate_batch(*args, **kwargs)` runs."""
     seen = {}
     run_chunk = _batch._run_chunk
 
-    def spy(*args):
-        seen["args"] = args
-        return run_chunk(*args)
+    def spy(*chunk_args):
+        seen["args"] = chunk_args
+        return run_chunk(*chunk_args)
 
     monkeypatch.setattr(_batch, "_run_chunk", spy)
+    traj = js.simulate_batch(*args, progress=False, devices=jax.devices("cpu")[:1], **kwargs)
+    return traj, run_chunk.lower(*seen["args"]).compile().compiled.as_text()
+
+
+@pytest.mark.skipif(not js.loop_kernels(), reason="loop kernels switched off (JAXSNAKE_LOOP_KERNELS)")
+@pytest.mark.parametrize("lanes", [1, 4])
+def test_the_pools_loops_are_single_kernels_on_cpu(monkeypatch, lanes):
+    """The Chaplygin sleigh under the Schur solve: every while loop of the compiled chunk
+    (one pool, or a pool of 4 narrowing to 1) is inside a call XLA:CPU emits as one
+    kernel. A scatter, a sort, a custom call or an Eigen matrix product in a loop would
+    leave it a while of separate kernels (the lanes=4 case fails with one scatter back)."""
     qdot0 = jnp.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.5, 0.0, 0.0]])  # straight ahead: x = v t
-    traj = js.simulate_batch(
-        js.ChaplyginSleigh(), jnp.zeros((3, 3)), qdot0, t1=1.0, ts=jnp.linspace(0.0, 1.0, 5),
-        model="nonholonomic", linear_solver="schur", lanes=lanes, progress=False,
-        devices=jax.devices("cpu")[:1],
+    traj, text = _compiled_chunk(
+        monkeypatch, js.ChaplyginSleigh(), jnp.zeros((3, 3)), qdot0, t1=1.0, ts=jnp.linspace(0.0, 1.0, 5),
+        model="nonholonomic", linear_solver="schur", lanes=lanes,
     )  # fmt: skip
     np.testing.assert_allclose(np.asarray(traj.q)[:, -1, 0], [1.0, 2.0, 0.5], rtol=0, atol=1e-9)
-    text = run_chunk.lower(*seen["args"]).compile().compiled.as_text()
-    entry = text[text.index("\nENTRY ") :]
-    entry = entry[: entry.index("\n}")]
-    assert re.findall(r" while\(", entry) == []
-    assert len(re.findall(r"xla_cpu_small_call=\"true\"", entry)) >= 1
+    assert _loops_outside_kernels(text) == []
+
+
+@pytest.mark.skipif(not js.loop_kernels(), reason="loop kernels switched off (JAXSNAKE_LOOP_KERNELS)")
+def test_the_thesis_pool_with_its_singularity_event_is_single_kernels(monkeypatch):
+    """The thesis board (2.25) as the batch benchmark runs it (Schur solve, the event on
+    det K, whose root find runs in a loop over the elements that hit): no while loop
+    outside a single kernel. Oracle for the values: `simulate` of each element, 1e-12."""
+    params = js.SnakeboardParams.thesis()
+    q0, qdot0, _ = js.initial_state_from_momenta(params, phi=0.3)
+    q0s, qdot0s = jnp.stack([q0, q0]), jnp.stack([qdot0, 1.1 * qdot0])
+    kw = dict(t1=0.2, ts=jnp.linspace(0.0, 0.2, 3), rtol=1e-8, atol=1e-8, linear_solver="schur")
+    traj, text = _compiled_chunk(monkeypatch, params, q0s, qdot0s, **kw)
+    assert _loops_outside_kernels(text) == []
+    for i in range(2):
+        single = js.simulate(params, q0s[i], qdot0s[i], **kw)
+        np.testing.assert_allclose(np.asarray(traj.q[i]), np.asarray(single.q), rtol=0, atol=1e-12)

@@ -301,7 +301,8 @@ class _Pool:
                 t, y, ok = jax.lax.cond(
                     hit[e], lambda: self.locate(e, here), lambda: (t_root[e], y_root[e], found[e])
                 )
-                return t_root.at[e].set(t), y_root.at[e].set(y), found.at[e].set(ok)
+                put = jax.lax.dynamic_update_index_in_dim  # not .at[e].set: no scatter
+                return put(t_root, t, e, 0), put(y_root, y, e, 0), put(found, ok, e, 0)
 
             return jax.lax.fori_loop(0, Q, one, (t_end, y_end, jnp.ones(Q, bool)))
 
