@@ -63,7 +63,11 @@ def loop_kernel_flags(xla_flags: str | None, setting: str | None) -> tuple[str |
 
 def _user_threshold(xla_flags: str) -> int | None:
     """The byte bound that the user's `XLA_FLAGS` sets, if any."""
-    for token in shlex.split(xla_flags):
+    try:
+        tokens = shlex.split(xla_flags)
+    except ValueError:  # unbalanced quotes: XLA splits on whitespace
+        tokens = xla_flags.split()
+    for token in tokens:
         match = re.fullmatch(r"--xla_backend_extra_options=(.*)", token)
         if match:
             for entry in match.group(1).split(","):

@@ -30,6 +30,8 @@ def test_the_rule_adds_the_option_keeps_the_users_own_and_obeys_off():
         assert _xla.loop_kernel_flags(count, off) == (None, "off")
     assert _xla._user_threshold(f"{count} --xla_backend_extra_options=a=1,{_xla.OPTION}=5000") == 5000
     assert _xla._user_threshold(count) is None
+    unbalanced = f'--a="b --xla_backend_extra_options={_xla.OPTION}=7'
+    assert _xla._user_threshold(unbalanced) == 7
     assert f"{_xla.OPTION}={_xla.LOOP_KERNEL_BYTES}" in _xla.FLAG
 
 
