@@ -8,6 +8,7 @@ from jaxtyping import Array, Float
 
 from ._checks import check_regular
 from ._lagrangian import Lagrangian, euler_lagrange_terms
+from ._linalg import broadcast_matmul
 
 ConstraintForms = Callable[[Float[Array, " n"]], Float[Array, "k n"]]
 
@@ -27,17 +28,9 @@ def extended_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int
 
     def L1(Q, Qdot):
         q, qdot, lamdot = Q[:n], Qdot[:n], Qdot[n:]
-        return L(q, qdot) + jnp.sum(lamdot * forms_times(constraint_forms(q), qdot))
+        return L(q, qdot) + jnp.sum(lamdot * broadcast_matmul(constraint_forms(q), qdot))
 
     return L1
-
-
-def forms_times(W: Float[Array, "k n"], qdot: Float[Array, " n"]) -> Float[Array, " k"]:
-    """W q̇ as a product and a row sum, not a `dot_general`: under `vmap` and autodiff's
-    tangent batches XLA:CPU turns W q̇ into matrix products across the lanes of a batch,
-    which it hands to Eigen, and a loop containing an Eigen call is not compiled into a
-    single kernel (see `jaxsnake.simulation._pool._write_rows`)."""
-    return jnp.sum(W * qdot, axis=-1)
 
 
 def constraint_drift(
@@ -48,7 +41,7 @@ def constraint_drift(
     **Arguments:** `constraint_forms(q)` of shape `(k, n)`; `q`, `qdot` of shape `(n,)`.
     **Returns:** shape `(k,)`, by one `jax.jvp`.
     """
-    _, drift = jax.jvp(lambda q_: forms_times(constraint_forms(q_), qdot), (q,), (qdot,))
+    _, drift = jax.jvp(lambda q_: broadcast_matmul(constraint_forms(q_), qdot), (q,), (qdot,))
     return drift
 
 
@@ -115,7 +108,7 @@ def lagrange_dalembert(
     if constraint_forms is not None:
         W = constraint_forms(q)
         rows.append(W)
-        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * forms_times(W, qdot))
+        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * broadcast_matmul(W, qdot))
     if prescribed is not None:
         rows.append(prescribed[0])
         rhs.append(prescribed[1])

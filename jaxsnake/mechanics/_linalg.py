@@ -31,9 +31,11 @@ def check_linear_solver(name: str) -> str:
     return name
 
 
-def _matmul(A, B):
+def broadcast_matmul(A, B):
     """A @ B as a broadcast product and a sum (no dot_general, which under vmap on CPU
-    becomes a loop of tiny matrix products)."""
+    becomes a loop of tiny matrix products, or a matrix product across the lanes of a
+    batch that XLA hands to Eigen, and a loop holding an Eigen call is not compiled into
+    one XLA:CPU kernel: `jaxsnake._xla`). Also W q̇ of the constraint forms (`_constrained`)."""
     if B.ndim == 1:
         return jnp.sum(A * B[None, :], axis=1)
     return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
@@ -114,9 +116,9 @@ def schur_solve(
     if k == 0:
         return X[:, 0], jnp.zeros(0, M.dtype), det_M
     XC, xf = X[:, :k], X[:, k]
-    S = _matmul(A, XC)
-    mu, det_S = solve_pivoted(S, _matmul(A, xf) - b)
-    x = xf - _matmul(XC, mu)
+    S = broadcast_matmul(A, XC)
+    mu, det_S = solve_pivoted(S, broadcast_matmul(A, xf) - b)
+    x = xf - broadcast_matmul(XC, mu)
     return x, mu, det_M * det_S * (-1.0) ** k
 
 
