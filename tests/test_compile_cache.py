@@ -1,7 +1,8 @@
 """The persistent compilation cache (`jaxsnake.enable_compilation_cache`, `JAXSNAKE_CACHE_DIR`).
 
 Each run is a fresh subprocess (JAX decides once per process whether it uses a cache) on a
-tiny problem: the Heisenberg system, extended model, Tsit5 at 1e-8 on [0, 1].
+tiny problem: the Heisenberg system, extended model, Tsit5 at 1e-8 on [0, 1]. Beside JAX's
+executables the cache keeps the traced programs (`jaxsnake._programs`, in `programs/`).
 """
 
 import os
@@ -22,6 +23,12 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN = textwrap.dedent(
     """
     import sys
+    from jax import monitoring
+    traced = set()  # the functions JAX traces in this process
+    def listen(event, _, **kw):
+        if event.endswith("jaxpr_trace_duration"):
+            traced.add(kw.get("fun_name"))
+    monitoring.register_event_duration_secs_listener(listen)
     import jax.numpy as jnp
     import numpy as np
     import jaxsnake as js
@@ -32,6 +39,7 @@ RUN = textwrap.dedent(
                        t1=1.0, rtol=1e-8, atol=1e-8)
     np.savez(sys.argv[1], q=np.asarray(traj.q), qdot=np.asarray(traj.qdot), p=np.asarray(traj.p),
              t_stop=np.asarray(traj.t_stop), num_steps=np.asarray(traj.num_steps))
+    print("TRACED", sorted(map(str, traced)))
     """
 )
 
@@ -82,6 +90,17 @@ def _assert_bitwise_equal(a, b):
         assert a[k].tobytes() == b[k].tobytes(), k
 
 
+def _programs(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in (folder / "programs").glob("*.program")}
+
+
+def _traced(proc) -> str:
+    return next(line for line in proc.stdout.splitlines() if line.startswith("TRACED"))
+
+
+EXPORT = "export_solve_initial_value_problem"  # the trace of the solve for its program
+
+
 def _files_under(folder: Path) -> list[Path]:
     return [p for p in folder.rglob("*") if p.is_file()] if folder.exists() else []
 
@@ -104,23 +123,43 @@ def test_cached_results_equal_uncached_bit_for_bit_and_survive_corrupt_entries(t
     writes none), and a run on corrupted entries still succeeds; all give bit-identical
     outputs. The main solve itself (`jit_solve_initial_value_problem`: the initial state and
     the integration, with diffrax's host-callback checks left out where the options were
-    checked) is among the entries."""
+    checked) is among the entries, and so is its traced program: the warm run does not
+    trace the solve at all (JAX's trace events name no export of it). Corrupt entries, of
+    both kinds, are misses: compiled and traced again, the same outputs."""
     cache = tmp_path / "cache"
-    _run(tmp_path, tmp_path / "cold.npz", cache=cache)
+    cold = _run(tmp_path, tmp_path / "cold.npz", cache=cache)
     written = _entries(cache)
     assert written, "the cold run wrote no cache entries"
     assert any(name.startswith("jit_solve_initial_value_problem-") for name in written), sorted(written)
+    programs = _programs(cache)
+    assert len(programs) == 1, sorted(programs)
+    assert EXPORT in _traced(cold)
     assert _files_under(tmp_path / "xdg") == [] and _files_under(tmp_path / "home") == []
-    _run(tmp_path, tmp_path / "warm.npz", cache=cache)
-    assert _entries(cache).keys() == written.keys()
+    warm = _run(tmp_path, tmp_path / "warm.npz", cache=cache)
+    assert EXPORT not in _traced(warm), _traced(warm)
+    assert _entries(cache).keys() == written.keys() and _programs(cache) == programs
     # corrupt every entry: garbage in some, truncated others
     for i, name in enumerate(sorted(written)):
         data = written[name]
         (cache / name).write_bytes(os.urandom(len(data)) if i % 2 else data[: len(data) // 2])
+    ((name, data),) = programs.items()
+    (cache / "programs" / name).write_bytes(data[: len(data) // 2])
     proc = _run(tmp_path, tmp_path / "corrupt.npz", cache=cache)
     assert "Error reading persistent compilation cache entry" in proc.stderr
+    assert EXPORT in _traced(proc) and _programs(cache) == programs  # traced again, rewritten
     for name in ("cold", "warm", "corrupt"):
         _assert_bitwise_equal(uncached, _load(tmp_path / f"{name}.npz"))
+
+
+def test_program_cache_off_traces_every_process_and_keeps_no_programs(tmp_path, uncached):
+    """Oracle: the uncached run, bit for bit. `JAXSNAKE_PROGRAM_CACHE=off` keeps JAX's
+    executables but no traced programs: a second process traces the solve again."""
+    cache = tmp_path / "cache"
+    for name in ("first", "second"):
+        proc = _run(tmp_path, tmp_path / f"{name}.npz", cache=cache, JAXSNAKE_PROGRAM_CACHE="off")
+        assert "export_" not in _traced(proc) and "solve_initial_value_problem" in _traced(proc)
+        _assert_bitwise_equal(uncached, _load(tmp_path / f"{name}.npz"))
+    assert _entries(cache) and not (cache / "programs").exists()
 
 
 def test_plain_import_writes_nothing(tmp_path):

@@ -5,6 +5,7 @@ import inspect
 import diffrax
 import equinox as eqx
 
+from .._programs import cached_program
 from ..inputs import AbstractInput
 from ._events import end_code, singularity_event
 from ._options import SimulationOptions, checks_key, runtime_checks_off
@@ -75,9 +76,10 @@ def simulate(
     control = control_argument(control, inputs)
     options = SimulationOptions(**options)
     system, q0, qdot0, p0 = checked_arguments(system, q0, qdot0, p0, control, options)
-    trajectory, state = solve_initial_value_problem(
-        system, control, q0, qdot0, p0, options, checks_key(options.times_checked)
-    )
+    # With its times checked on the host the solve has no host callbacks: its program
+    # can be kept across processes (`_programs`), so that a warm first call skips the trace.
+    solve = cached_solve_initial_value_problem if options.times_checked else solve_initial_value_problem
+    trajectory, state = solve(system, control, q0, qdot0, p0, options, checks_key(options.times_checked))
     check_initial_state(state, options)
     return trajectory
 
@@ -91,6 +93,9 @@ def solve_initial_value_problem(system, control, q0, qdot0, p0, options: Simulat
     is `checks_key(options.times_checked)` (a static key: see `runtime_checks_mode`)."""
     state = initial_state(system, control, q0, qdot0, p0, options)
     return _integrate(problem_from(system, control, state, options), checks), state
+
+
+cached_solve_initial_value_problem = cached_program(solve_initial_value_problem)
 
 
 def integrate(problem: SimulationProblem) -> Trajectory:

@@ -1,0 +1,108 @@
+"""The key of a kept program (`jaxsnake._programs`): what a trace depends on, exactly.
+
+Oracle: the definition of a trace's inputs. Two calls share a key exactly when they give
+the same trace: same static values (by type and exact value), same array shapes, dtypes
+and weak types, whatever the array values. Static parts that jaxsnake cannot name (the
+user's own code, unknown objects) have no key. Whole-process behaviour (a warm process
+skipping the trace, corrupt entries, the off switch) is in `test_compile_cache.py`.
+"""
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsnake as js
+from jaxsnake import _programs
+from jaxsnake.simulation import SimulationOptions
+
+FN = js.simulate  # any function of the package: it names the program
+
+
+def key(*args):
+    return _programs.program_key(FN, args)
+
+
+def test_array_values_do_not_enter_the_key_but_shapes_dtypes_and_weak_types_do():
+    a = jnp.arange(3.0)
+    assert key(a) == key(a + 1.0) == key(np.arange(3.0))
+    assert key(a) != key(jnp.arange(4.0))
+    assert key(a) != key(a.astype(jnp.float32))
+    assert key(jnp.asarray(1.0)) != key(jnp.asarray(1.0, dtype=jnp.float64) + np.float64(0))  # weak vs strong
+
+
+@pytest.mark.parametrize(
+    "a, b",
+    [
+        (1, 1.0),
+        (1, True),
+        (0.1, 0.1 + 2**-56),  # one bit apart
+        ("lu", "schur"),
+        ((1, 2), [1, 2]),
+        (None, ()),
+        ({"a": 1, "b": 2}, {"a": 1, "b": 3}),
+    ],
+)
+def test_static_values_enter_the_key_by_type_and_exact_value(a, b):
+    assert key(a) == key(a) and key(a) != key(b)
+
+
+def test_options_that_change_the_trace_change_the_key():
+    base = dict(t1=1.0, rtol=1e-8, atol=1e-8)
+    same = key(SimulationOptions(**base)), key(SimulationOptions(**base))
+    assert same[0] == same[1]
+    for change in (
+        dict(rtol=1e-9),
+        dict(solver=diffrax.Dopri8()),
+        dict(formulation="hamiltonian"),
+        dict(linear_solver="schur"),
+        dict(max_steps=100),
+        dict(stop_at_singularity=False),
+        dict(ts=jnp.linspace(0.0, 1.0, 11)),
+    ):
+        assert key(SimulationOptions(**base | change)) != same[0], change
+    # t1 is an array: its value is an argument of the program, not part of its key
+    assert key(SimulationOptions(**base | dict(t1=2.0, ts=jnp.linspace(0.0, 2.0, 101)))) == same[0]
+
+
+def test_systems_and_controls_of_the_package_have_keys():
+    board = js.Snakeboard(js.SnakeboardParams.realistic())
+    drive = js.PrescribedShape(js.drive_gait())
+    assert key(board, drive) == key(board, js.PrescribedShape(js.drive_gait()))
+    # the gaits' amplitudes, frequencies and phases are arrays: arguments, not key
+    assert key(board, drive) == key(board, js.PrescribedShape(js.rotate_gait()))
+    assert key(board, drive) != key(board, js.Torque(js.ConstantSignal(jnp.zeros(2))))
+    assert key(board) != key(js.ChaplyginSleigh())
+
+
+class UserSystem(eqx.Module):
+    mass: float = 1.0
+
+
+def _user_function(x):
+    return x
+
+
+@pytest.mark.parametrize("thing", [UserSystem(), _user_function, lambda x: x, object(), (1, object())])
+def test_code_outside_the_package_has_no_key(thing):
+    with pytest.raises(_programs.Unnamed):
+        key(thing)
+
+
+def test_a_tracer_has_no_key():
+    import jax
+
+    def f(x):
+        with pytest.raises(_programs.Unnamed):
+            key(x)
+        return x
+
+    jax.jit(f)(1.0)
+
+
+def test_package_functions_are_named_with_what_they_close_over():
+    import functools
+
+    assert key(js.drive_gait) == key(js.drive_gait) != key(js.park_gait)
+    assert key(functools.partial(np.add, 1)) != key(functools.partial(np.add, 2))
