@@ -10,7 +10,10 @@ everything the trace depends on:
 
 - the arguments, each static part by its exact value (numbers by `repr`, strings, enums,
   classes and functions by module and qualified name, `eqx.Module`s field by field,
-  closures by what they close over) and each array by shape, dtype and weak type;
+  closures by what they close over), each array that is an argument of the program (a
+  leaf of `jax.tree.flatten`) by shape, dtype and weak type, and each array that is a
+  constant of the trace (closed over, in a `functools.partial`, in a static field) by
+  shape, dtype and a digest of its value;
 - the versions of Python, JAX, jaxlib and the libraries traced (diffrax, equinox, lineax,
   optimistix, jaxtyping), a digest of jaxsnake's own source files, the backend, JAX's
   settings that change a trace (`jax_enable_x64`, the matmul precision, the promotion
@@ -94,15 +97,28 @@ def _qualified(x) -> str:
     return f"{module}.{name}"
 
 
-def _describe(x, out: list, depth: int = 0) -> None:
-    """Append an exact description of `x` to `out`; `Unnamed` where there is none."""
+def _array(x, constant: bool) -> str:
+    aval = f"{tuple(x.shape)}{np.dtype(x.dtype).str}{int(bool(getattr(x, 'weak_type', False)))}"
+    if not constant:
+        return f"A{aval}"  # an argument of the program: its value is not part of the trace
+    # a constant of the trace (in a closure, a partial, a static field): by value
+    return f"V{aval}{hashlib.sha256(np.ascontiguousarray(np.asarray(x)).tobytes()).hexdigest()}"
+
+
+def _describe(x, out: list, depth: int = 0, constant: bool = False) -> None:
+    """Append an exact description of `x` to `out`; `Unnamed` where there is none.
+
+    `constant`: `x` is out of reach of `jax.tree.flatten` (closed over by a function, an
+    argument of a `functools.partial`, a static field), so that its arrays are constants
+    of the trace and enter the key by value; elsewhere arrays are arguments of the
+    program and enter it by shape, dtype and weak type."""
     if depth > 64:
         raise Unnamed("nested too deeply")
     d = depth + 1
     if isinstance(x, jax.core.Tracer):
         raise Unnamed("a tracer")
     if isinstance(x, (jax.Array, np.ndarray, np.generic)):
-        out.append(f"A{tuple(x.shape)}{np.dtype(x.dtype).str}{int(bool(getattr(x, 'weak_type', False)))}")
+        out.append(_array(x, constant))
     elif isinstance(x, SCALARS):
         out.append(f"{type(x).__name__}:{x!r}")
     elif isinstance(x, np.dtype):
@@ -114,46 +130,60 @@ def _describe(x, out: list, depth: int = 0) -> None:
         if type(x) not in (tuple, list):  # a namedtuple
             out.append(_qualified(type(x)))
         for item in x:
-            _describe(item, out, d)
+            _describe(item, out, d, constant)
         out.append(")")
     elif isinstance(x, dict):
+        if type(x) is not dict:
+            raise Unnamed(f"a mapping of type {type(x).__qualname__}")
         out.append(f"dict{len(x)}(")
         for k in sorted(x, key=repr):
-            _describe(k, out, d)
-            _describe(x[k], out, d)
+            _describe(k, out, d, True)
+            _describe(x[k], out, d, constant)
         out.append(")")
     elif isinstance(x, type):
         out.append(f"T:{_qualified(x)}")
+    elif isinstance(x, jax.tree_util.Partial):  # a PyTree: its arguments are leaves
+        out.append("Partial(")
+        _describe(x.func, out, d, True)
+        _describe(x.args, out, d, constant)
+        _describe(x.keywords, out, d, constant)
+        out.append(")")
     elif isinstance(x, functools.partial):
         out.append("partial(")
-        _describe(x.func, out, d)
-        _describe(x.args, out, d)
-        _describe(x.keywords, out, d)
+        _describe(x.func, out, d, True)
+        _describe(x.args, out, d, True)
+        _describe(x.keywords, out, d, True)
         out.append(")")
     elif isinstance(x, types.MethodType):
         out.append("method(")
-        _describe(x.__func__, out, d)
-        _describe(x.__self__, out, d)
+        _describe(x.__func__, out, d, True)
+        _describe(x.__self__, out, d, True)
         out.append(")")
     elif isinstance(x, types.FunctionType):
         out.append(f"F:{_qualified(x)}(")
         for cell in x.__closure__ or ():
-            _describe(cell.cell_contents, out, d)
-        _describe(x.__defaults__, out, d)
-        _describe(x.__kwdefaults__, out, d)
+            _describe(cell.cell_contents, out, d, True)
+        _describe(x.__defaults__, out, d, True)
+        _describe(x.__kwdefaults__, out, d, True)
         out.append(")")
     elif isinstance(x, (types.BuiltinFunctionType, np.ufunc)):
         out.append(f"B:{_qualified(x) if hasattr(x, '__qualname__') else x.__name__}")
+    elif isinstance(x, eqx.Module) and type(x).__name__ == "_JitWrapper" and hasattr(x, "__wrapped__"):
+        # an `eqx.filter_jit` function: inlined in the trace, named by what it wraps
+        out.append("jit(")
+        _describe(x.__wrapped__, out, d, True)
+        out.append(")")
     elif isinstance(x, eqx.Module):
         out.append(f"M:{_qualified(type(x))}(")
         for field in dataclasses.fields(x):
             out.append(field.name)
-            _describe(getattr(x, field.name, None), out, d)
+            static = constant or bool(field.metadata.get("static", False))
+            _describe(getattr(x, field.name, None), out, d, static)
         out.append(")")
     elif hasattr(x, "__wrapped__") and _named_module(type(x).__module__):
         # jax.custom_jvp / custom_vjp and other wrappers of a function
         out.append(f"W:{_qualified(type(x))}(")
-        _describe(x.__wrapped__, out, d)
+        _describe(x.__wrapped__, out, d, True)
         out.append(")")
     else:
         raise Unnamed(f"an object of type {type(x).__qualname__}")

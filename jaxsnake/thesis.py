@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._files import atomic_write_text
+from ._programs import cached_program
 from .simulation import Trajectory, simulate
 from .systems import SnakeboardParams, initial_state_from_momenta
 
@@ -92,6 +93,7 @@ class ThesisReproduction(eqx.Module):
         )
 
 
+@cached_program  # a warm `jaxsnake thesis` skips its trace too
 @eqx.filter_jit
 def _diagnostics(*trajectories):
     """(energy, constraint values, cyclic momenta) of each trajectory, in one compiled

@@ -7,6 +7,8 @@ user's own code, unknown objects) have no key. Whole-process behaviour (a warm p
 skipping the trace, corrupt entries, the off switch) is in `test_compile_cache.py`.
 """
 
+import functools
+
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
@@ -102,7 +104,54 @@ def test_a_tracer_has_no_key():
 
 
 def test_package_functions_are_named_with_what_they_close_over():
-    import functools
-
     assert key(js.drive_gait) == key(js.drive_gait) != key(js.park_gait)
     assert key(functools.partial(np.add, 1)) != key(functools.partial(np.add, 2))
+
+
+def test_jitted_functions_of_the_package_are_named_by_what_they_wrap():
+    from jaxsnake import mechanics
+
+    system = js.systems.Landau(B=2.0, k=1.0)
+    q, qdot = system.initial_state()
+    g = mechanics.guler_system(system.lagrangian, q, qdot)  # holds `eqx.filter_jit` functions
+    assert key(g) == key(mechanics.guler_system(system.lagrangian, q, qdot))
+    assert key(g) != key(
+        mechanics.guler_system(js.systems.Gauge().lagrangian, *js.systems.Gauge().initial_state())
+    )
+
+
+def test_arrays_a_function_closes_over_enter_the_key_by_value():
+    """A closed-over array is a constant of the trace (`jax.tree.flatten` does not reach
+    it): Landau's B lives in the closures of its Güler system."""
+    from jaxsnake import mechanics
+
+    def guler(B):
+        system = js.systems.Landau(B=B, k=1.0)
+        return mechanics.guler_system(system.lagrangian, *system.initial_state())
+
+    assert key(guler(2.0)) == key(guler(2.0)) != key(guler(3.0))
+    a = jnp.arange(3.0)
+    assert key(a) == key(a + 1.0)  # an argument: by shape
+    assert key(functools.partial(np.add, a)) != key(
+        functools.partial(np.add, a + 1.0)
+    )  # a constant: by value
+
+
+def test_a_kept_program_gives_what_the_trace_gives_for_each_closed_over_value(monkeypatch):
+    """Oracle: `integrate_guler` with the program cache off (traced afresh). The suite
+    runs with the compilation cache on, so each call below goes through `_programs`."""
+    from jaxsnake import mechanics
+    from jaxsnake.simulation import integrate_guler
+
+    def run(B):
+        system = js.systems.Landau(B=B, k=1.0)
+        q, qdot = system.initial_state()
+        g = mechanics.guler_system(system.lagrangian, q, qdot)
+        return np.asarray(integrate_guler(g, q, t1=0.5, ts=jnp.linspace(0.0, 0.5, 3), times=system.times).q)
+
+    kept = [run(B) for B in (2.0, 3.0)]
+    monkeypatch.setenv(_programs.ENV_VAR, "off")
+    traced = [run(B) for B in (2.0, 3.0)]
+    assert np.abs(kept[0] - kept[1]).max() > 1e-3  # B changes the motion
+    for a, b in zip(kept, traced, strict=True):
+        np.testing.assert_array_equal(a, b)

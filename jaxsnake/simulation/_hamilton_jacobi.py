@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._programs import cached_program
 from ..mechanics import GulerSystem, is_concrete
 from ._options import check_times, checks_key, default_output_times, runtime_checks_off
 
@@ -109,6 +110,11 @@ def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, checks: str):
     return sol.ts, sol.ys, q, v, c, sol.result._value, sol.stats["num_accepted_steps"]
 
 
+# Their programs kept across processes (`_programs`) where the cache is on.
+_kept_constraints = cached_program(_constraints)
+_kept_solve = cached_program(_solve)
+
+
 def integrate_guler(
     system: GulerSystem,
     q0: Float[Array, " n"],
@@ -161,7 +167,7 @@ def integrate_guler(
         if shape != (len(free),):
             raise ValueError(f"times(t) must return {len(free)} values, got shape {shape}")
         q0 = q0.at[free].set(jnp.atleast_1d(times(jnp.asarray(t0, q0.dtype))))
-    residual = np.asarray(_constraints(system, q0, p0))
+    residual = np.asarray(_kept_constraints(system, q0, p0))
     scale = 1.0 + float(np.max(np.abs(np.concatenate([np.asarray(q0), np.asarray(p0)]))))
     if residual.size and np.max(np.abs(residual)) > INITIAL_RESIDUAL_TOLERANCE * scale:
         raise ValueError(
@@ -173,9 +179,12 @@ def integrate_guler(
     y0 = jnp.concatenate([q0, p0, jnp.zeros(1, q0.dtype)])
     solver = diffrax.Tsit5() if solver is None else solver
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
-    out_ts, ys, q, v, c, result, steps = _solve(
+    checks = checks_key(is_concrete(ts))
+    # Checked times: no host callbacks, so the program can be kept across processes.
+    solve = _kept_solve if checks == "off" else _solve
+    out_ts, ys, q, v, c, result, steps = solve(
         _Field(system, times), y0, jnp.asarray(t0, q0.dtype), jnp.asarray(t1, q0.dtype), ts, solver,
-        controller, max_steps, checks_key(is_concrete(ts)),
+        controller, max_steps, checks,
     )  # fmt: skip
     return GulerTrajectory(
         ts=out_ts, q=q, p=ys[:, n : 2 * n], z=ys[:, 2 * n], time_velocities=v, constraints=c,
