@@ -69,10 +69,11 @@ SUBDIRECTORY = "programs"
 # Packages whose code a key may name by module and qualified name: jaxsnake's own
 # (digested file by file) and the libraries whose versions are in the key.
 NAMED_PACKAGES = frozenset(
-    {"jaxsnake", "diffrax", "equinox", "lineax", "optimistix", "jaxtyping", "jax", "jaxlib", "numpy"}
+    {"jaxsnake", "diffrax", "equinox", "lineax", "optimistix", "optax", "chex", "jaxtyping", "jax", "jaxlib"}
+    | {"numpy"}
 )
 NAMED_BUILTINS = frozenset({"builtins", "math", "operator"})
-VERSIONED = ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix", "jaxtyping")
+VERSIONED = ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix", "optax", "chex", "jaxtyping")
 SCALARS = (bool, int, float, complex, str, bytes, type(None))
 
 
@@ -142,6 +143,10 @@ def _describe(x, out: list, depth: int = 0, constant: bool = False) -> None:
         out.append(")")
     elif isinstance(x, type):
         out.append(f"T:{_qualified(x)}")
+    elif isinstance(x, jax.tree_util.PyTreeDef):  # by the tree it describes, with 0 for its leaves
+        out.append(f"treedef{x.num_leaves}(")
+        _describe(jax.tree.unflatten(x, [0] * x.num_leaves), out, d, True)
+        out.append(")")
     elif isinstance(x, jax.tree_util.Partial):  # a PyTree: its arguments are leaves
         out.append("Partial(")
         _describe(x.func, out, d, True)
@@ -187,6 +192,11 @@ def _describe(x, out: list, depth: int = 0, constant: bool = False) -> None:
         out.append(")")
     else:
         raise Unnamed(f"an object of type {type(x).__qualname__}")
+
+
+@functools.cache
+def _serialisable() -> bool:
+    return importlib.util.find_spec("flatbuffers") is not None
 
 
 @functools.cache
@@ -249,7 +259,7 @@ def program_directory() -> Path | None:
         return None
     if os.environ.get(ENV_VAR, "").strip().lower() in OFF_VALUES:
         return None
-    if importlib.util.find_spec("flatbuffers") is None:
+    if not _serialisable():
         return None
     return cache / SUBDIRECTORY
 

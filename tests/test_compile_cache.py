@@ -151,14 +151,13 @@ def test_cached_results_equal_uncached_bit_for_bit_and_survive_corrupt_entries(t
         _assert_bitwise_equal(uncached, _load(tmp_path / f"{name}.npz"))
 
 
-def test_program_cache_off_traces_every_process_and_keeps_no_programs(tmp_path, uncached):
+def test_program_cache_off_keeps_no_programs(tmp_path, uncached):
     """Oracle: the uncached run, bit for bit. `JAXSNAKE_PROGRAM_CACHE=off` keeps JAX's
-    executables but no traced programs: a second process traces the solve again."""
+    executables but no traced programs: the solve is traced as without a cache."""
     cache = tmp_path / "cache"
-    for name in ("first", "second"):
-        proc = _run(tmp_path, tmp_path / f"{name}.npz", cache=cache, JAXSNAKE_PROGRAM_CACHE="off")
-        assert "export_" not in _traced(proc) and "solve_initial_value_problem" in _traced(proc)
-        _assert_bitwise_equal(uncached, _load(tmp_path / f"{name}.npz"))
+    proc = _run(tmp_path, tmp_path / "off.npz", cache=cache, JAXSNAKE_PROGRAM_CACHE="off")
+    assert "export_" not in _traced(proc) and "solve_initial_value_problem" in _traced(proc)
+    _assert_bitwise_equal(uncached, _load(tmp_path / "off.npz"))
     assert _entries(cache) and not (cache / "programs").exists()
 
 

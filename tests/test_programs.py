@@ -155,3 +155,16 @@ def test_a_kept_program_gives_what_the_trace_gives_for_each_closed_over_value(mo
     assert np.abs(kept[0] - kept[1]).max() > 1e-3  # B changes the motion
     for a, b in zip(kept, traced, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_tree_structures_enter_the_key_with_their_static_values():
+    import jax
+
+    board = js.Snakeboard(js.SnakeboardParams.realistic())
+    structure = jax.tree.structure
+    assert key(structure(js.drive_gait())) == key(structure(js.rotate_gait()))  # same tree
+    assert key(structure(js.drive_gait())) != key(structure(board))
+    options = dict(t1=1.0, rtol=1e-8, atol=1e-8)
+    assert key(structure(SimulationOptions(**options))) != key(
+        structure(SimulationOptions(**options, max_steps=10))  # a static field
+    )

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._programs import cached_program
 from ._problem import compiled_step_checks_off
 from ._quasi_newton import (
     FROZEN,
@@ -95,6 +96,9 @@ def _round(problem, objectives, layout, fulls, state, lower, upper, opts, gtol, 
     return jax.vmap(step)(state, values, grads)
 
 
+_kept_round = cached_program(_round)
+
+
 @dataclasses.dataclass
 class LaneRun:
     """One start's run: accepted iterates (x, f, projected-gradient norm, gradient,
@@ -168,11 +172,13 @@ def minimize_projected(
     runs = [None if fz else LaneRun([], [], [], [], [], "running", 0, 0) for fz in frozen]
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False, file=sys.stderr)
     times, rounds = [], 0
+    # Checked times: a round without host callbacks, whose program is kept across processes.
+    round_ = _kept_round if problem is not None and problem.times_checked else _round
     while True:
         t = time.perf_counter()
         try:
             with compiled_step_checks_off(problem):
-                state, accepted = _round(
+                state, accepted = round_(
                     problem, objectives, layout, fulls_j, state, lower_j, upper_j, opts, gtol_j, max_iters_j
                 )
             status = np.asarray(state.status)
