@@ -12,7 +12,9 @@ concept.
 
 A plain import writes nothing to disk. `jaxsnake.enable_compilation_cache()` switches on
 JAX's persistent compilation cache in a per-user directory (the CLI and the notebooks call
-it); `JAXSNAKE_CACHE_DIR=PATH` switches it on at import, `JAXSNAKE_CACHE_DIR=off` never.
+it), and with it the traced programs of the solves kept beside it, so that a later process
+neither compiles nor traces them again (`jaxsnake._programs`); `JAXSNAKE_CACHE_DIR=PATH`
+switches it on at import, `JAXSNAKE_CACHE_DIR=off` never.
 
 The import also adds one option to `XLA_FLAGS` (unless `JAXSNAKE_LOOP_KERNELS=off`, or
 `XLA_FLAGS` sets XLA's backend extra options already, or JAX's backends have started):

@@ -17,6 +17,10 @@ A directory that cannot be created or written gives one warning line on stderr, 
 run goes on uncached. JAX reads an entry it cannot decompress or deserialise as a miss
 (with a warning) and compiles again, so a corrupt entry costs a compilation, not a run.
 The cache is trusted code: do not point it at a directory others can write to.
+
+Beside JAX's entries, `_programs` keeps the traced programs of jaxsnake's solves in the
+subdirectory `programs` (a warm process then skips their trace too;
+`JAXSNAKE_PROGRAM_CACHE=off` keeps only the executables).
 """
 
 import os
