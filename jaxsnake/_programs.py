@@ -360,6 +360,28 @@ def _debugging() -> bool:
     return bool(c.jax_disable_jit or c.jax_debug_nans or c.jax_debug_infs)
 
 
+def _find_or_export(fn, leaves, treedef, static, directory: Path, key: str) -> _Program | None:
+    """The program of `key`: read from its entry, else exported (and its entry written);
+    `None` where it cannot be exported, which is remembered (in the process, and by an
+    empty `.refused` file beside the entries)."""
+    if key in _refused:
+        return None
+    path = _entry_path(directory, key)
+    refused = path.with_suffix(".refused")
+    if refused.exists():
+        _refused.add(key)
+        return None
+    program = _load(fn.__name__, path, key) or _export(fn, leaves, treedef, static, path, key)
+    if program is None:
+        _refused.add(key)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(refused, b"")
+        except OSError:
+            pass
+    return program
+
+
 def cached_program(fn):
     """`fn` (an `eqx.filter_jit` function of arrays and static parts, returning a PyTree)
     with its lowered program kept across processes, as the module describes. Same
@@ -380,20 +402,7 @@ def cached_program(fn):
             return fn(*args)
         program = _programs.get(key)
         if program is None:
-            if key in _refused:
-                return fn(*args)
-            path = _entry_path(directory, key)
-            refused = path.with_suffix(".refused")
-            program = None if refused.exists() else _load(fn.__name__, path, key)
-            if program is None and not refused.exists():
-                program = _export(fn, leaves, treedef, static, path, key)
-                if program is None:
-                    _refused.add(key)
-                    try:
-                        path.parent.mkdir(parents=True, exist_ok=True)
-                        atomic_write_bytes(refused, key.encode())
-                    except OSError:
-                        pass
+            program = _find_or_export(fn, leaves, treedef, static, directory, key)
             if program is None:
                 return fn(*args)
             _programs[key] = program

@@ -168,3 +168,18 @@ def test_tree_structures_enter_the_key_with_their_static_values():
     assert key(structure(SimulationOptions(**options))) != key(
         structure(SimulationOptions(**options, max_steps=10))  # a static field
     )
+
+
+def test_a_solve_with_host_callbacks_goes_the_ordinary_way():
+    """Oracle: the same solve without a progress meter (the meter's host callbacks do not
+    change the integration). A program with host callbacks cannot be exported: the call is
+    traced as without a cache, and the refusal is remembered."""
+    import diffrax
+
+    state = jnp.array([0.1, 0.2, 0.0]), jnp.array([0.3, -0.2, 0.0])
+    options = dict(t1=0.5, ts=jnp.linspace(0.0, 0.5, 3), rtol=1e-8, atol=1e-8)
+    plain = js.simulate(js.Heisenberg(), *state, **options)
+    refused = set(_programs._refused)
+    metered = js.simulate(js.Heisenberg(), *state, progress_meter=diffrax.TextProgressMeter(), **options)
+    np.testing.assert_allclose(metered.q, plain.q, rtol=0, atol=1e-12)
+    assert len(_programs._refused - refused) == 1 or _programs.program_directory() is None
