@@ -305,9 +305,10 @@ def test_a_solve_traced_with_the_checks_off_is_not_reused_where_they_are_needed(
         jax.block_until_ready(checked(jnp.array([0.0, 1.0, 0.5])))
 
 
-def _assert_writes_entry(tmp_path, script: str, *prefixes: str):
+def _assert_writes_entry(tmp_path, script: str, *prefixes: str, programs: int = 0):
     """Run `script` in a fresh process with an empty cache; for each of `prefixes`, an entry
-    whose name starts with it must be among those it writes."""
+    whose name starts with it must be among those it writes, and at least `programs` traced
+    programs must be kept beside them."""
     cache = tmp_path / "cache"
     env = _env(tmp_path, cache=cache)
     run = [sys.executable, "-c", script]
@@ -316,6 +317,7 @@ def _assert_writes_entry(tmp_path, script: str, *prefixes: str):
     written = sorted(_entries(cache))
     for prefix in prefixes:
         assert any(name.startswith(prefix) for name in written), (prefix, written)
+    assert len(_programs(cache)) >= programs, sorted(_programs(cache))
 
 
 # Integrates the Landau problem's complete Hamilton–Jacobi system (Güler) once.
@@ -337,7 +339,7 @@ def test_the_guler_solve_is_written_to_the_cache(tmp_path):
     """Oracle: the cache folder. JAX writes no entry for an executable with host callbacks;
     `integrate_guler` checks its times on the host and leaves diffrax's callback checks out,
     so its solve (`jit__solve`) is among the entries a first run writes."""
-    _assert_writes_entry(tmp_path, RUN_GULER, "jit__solve-")
+    _assert_writes_entry(tmp_path, RUN_GULER, "jit__solve-", programs=2)  # the solve and the constraint check
 
 
 # One outer step of optimize_gait_constrained (two inner ProjectedLBFGS iterations of
@@ -363,5 +365,7 @@ def test_an_optimisation_step_is_written_to_the_cache(tmp_path):
     """Oracle: the cache folder. The compiled step of `optimize_gait` (a gradient through the
     singularity event's root find) and the compiled costs and residuals of the constrained
     method hold no host callbacks where the problem's times were checked on the host, so JAX
-    writes them (`jit__round`, `jit__costs_and_residuals`) to the cache."""
-    _assert_writes_entry(tmp_path, RUN_OPTIMIZE, "jit__round-", "jit__costs_and_residuals-")
+    writes them (`jit__round`, `jit__costs_and_residuals`) to the cache, and keeps their
+    traced programs (the multistart round, the costs at the start and after the outer step:
+    two programs at least)."""
+    _assert_writes_entry(tmp_path, RUN_OPTIMIZE, "jit__round-", "jit__costs_and_residuals-", programs=2)
