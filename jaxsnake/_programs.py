@@ -147,17 +147,13 @@ def _describe(x, out: list, depth: int = 0, constant: bool = False) -> None:
         out.append(f"treedef{x.num_leaves}(")
         _describe(jax.tree.unflatten(x, [0] * x.num_leaves), out, d, True)
         out.append(")")
-    elif isinstance(x, jax.tree_util.Partial):  # a PyTree: its arguments are leaves
-        out.append("Partial(")
+    elif type(x) in (functools.partial, jax.tree_util.Partial):
+        # jax's Partial is a PyTree (its arguments are leaves of the call); functools' is not
+        inner = constant if isinstance(x, jax.tree_util.Partial) else True
+        out.append(f"{type(x).__name__}(")
         _describe(x.func, out, d, True)
-        _describe(x.args, out, d, constant)
-        _describe(x.keywords, out, d, constant)
-        out.append(")")
-    elif isinstance(x, functools.partial):
-        out.append("partial(")
-        _describe(x.func, out, d, True)
-        _describe(x.args, out, d, True)
-        _describe(x.keywords, out, d, True)
+        _describe(x.args, out, d, inner)
+        _describe(x.keywords, out, d, inner)
         out.append(")")
     elif isinstance(x, types.MethodType):
         out.append("method(")
