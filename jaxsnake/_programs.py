@@ -286,6 +286,16 @@ def _entry_path(directory: Path, key: str) -> Path:
     return directory / (hashlib.sha256(key.encode()).hexdigest()[:40] + ".program")
 
 
+def _write(path: Path, data: bytes) -> None:
+    """Best effort: `data` at `path` (its folder made), atomically; silent on failure
+    (an unwritable cache keeps its programs for this process only)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, data)
+    except OSError:
+        pass
+
+
 def _load(name: str, path: Path, key: str) -> _Program | None:
     """The program stored at `path` for `key`, or `None` (missing, unreadable, corrupt,
     or another key's)."""
@@ -330,10 +340,9 @@ def _export(fn, leaves, treedef, static, path: Path, key: str) -> _Program | Non
             {"format": FORMAT, "key": key, "exported": bytes(data), "out": (skeleton, box["static"])},
             protocol=pickle.HIGHEST_PROTOCOL,
         )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(path, entry)
-    except Exception:  # unpicklable static outputs, a full disk: this process only
-        pass
+    except Exception:  # unpicklable static outputs: this process only
+        return program
+    _write(path, entry)
     return program
 
 
@@ -370,11 +379,7 @@ def _find_or_export(fn, leaves, treedef, static, directory: Path, key: str) -> _
     program = _load(fn.__name__, path, key) or _export(fn, leaves, treedef, static, path, key)
     if program is None:
         _refused.add(key)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(refused, b"")
-        except OSError:
-            pass
+        _write(refused, b"")
     return program
 
 
