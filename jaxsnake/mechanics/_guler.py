@@ -33,7 +33,6 @@ from ._singular import (
     check_lagrangian,
     hessian_rank,
     numerical_rank,
-    poisson_bracket,
     primary_constraints,
     schur_complement,
     singular_split,
@@ -71,13 +70,25 @@ def _concat(functions: Sequence[PhaseFunction]) -> PhaseFunction:
     return all_constraints
 
 
+def _fields(primary: PhaseFunction, H0: Callable, q, p):
+    """The Hamiltonian vector fields X_g = (∂g/∂p, −∂g/∂q) of H'₀ and of the H'_μ at (q, p),
+    as the (1 + r, n) q- and p-parts: a bracket {φ, g} is the derivative of φ along X_g."""
+    dH0q, dH0p = jax.grad(H0, argnums=(0, 1))(q, p)
+    dPq, dPp = jax.jacrev(primary, argnums=(0, 1))(q, p)
+    return jnp.concatenate([dH0p[None], dPp]), -jnp.concatenate([dH0q[None], dPq])
+
+
 def _conditions(constraints: PhaseFunction, primary: PhaseFunction, H0: Callable):
-    """(C, h) of the conditions h + C v = 0: C = {φ, H'_μ} (m, r), h = {φ, H'₀} (m,)."""
+    """(C, h) of the conditions h + C v = 0: C = {φ, H'_μ} (m, r), h = {φ, H'₀} (m,).
+
+    One batch of derivatives of φ along the 1 + r fields (`_fields`), not one for h and
+    another for C: φ of a later generation holds these conditions, and each derivative of
+    it is traced and compiled again wherever it is differentiated further."""
 
     def conditions(q, p):
-        C = poisson_bracket(constraints, primary, q, p)
-        h = poisson_bracket(constraints, lambda q_, p_: H0(q_, p_), q, p)
-        return C, h
+        tq, tp = _fields(primary, H0, q, p)
+        d = jax.vmap(lambda tq_, tp_: jax.jvp(constraints, (q, p), (tq_, tp_))[1])(tq, tp)
+        return d[1:].T, d[0]
 
     return conditions
 
@@ -118,10 +129,14 @@ def _generation_stats(L, split, constraints, primary, H0, n):
 
     def one(x):
         def phi(y):
-            return constraints(y[:n], y[n:])
+            value = constraints(y[:n], y[n:])
+            return value, value
 
-        C, h = _conditions(constraints, primary, H0)(x[:n], x[n:])
-        return phi(x), jax.jacfwd(phi)(x), C, h
+        # C and h from the Jacobian (J_q X_q + J_p X_p), not by differentiating φ again.
+        J, value = jax.jacfwd(phi, has_aux=True)(x)
+        tq, tp = _fields(primary, H0, x[:n], x[n:])
+        d = J[:, :n] @ tq.T + J[:, n:] @ tp.T  # (m, 1 + r): h, then the columns of C
+        return value, J, d[:, 1:], d[:, 0]
 
     return jax.jit(jax.vmap(one))
 
