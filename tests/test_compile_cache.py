@@ -278,6 +278,29 @@ def test_a_solve_under_the_callers_jit_has_no_host_callbacks_when_its_times_are_
         jax.jit(lambda tau: final(tau, ts=np.array([0.0, 0.5, 0.25]))).lower(0.3)
 
 
+def test_a_gait_problem_taken_by_the_callers_jit_simulates_without_host_callbacks():
+    """Oracle: the lowered program's text, and the eager call bit for bit. A `GaitProblem`
+    checks its times when it is built; a caller's `eqx.filter_jit` that takes the problem
+    as an argument (a lambda of it, or its bound `simulate`) traces them, and its solve
+    still leaves diffrax's callback checks out, so that the caller's program can be
+    cached. Unordered times still raise, where the problem is built."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    import jaxsnake as js
+
+    def problem(ts):
+        return js.GaitProblem(js.RollingDisk(), jnp.zeros(4), jnp.zeros(4), t1=1.0, ts=ts, control="torque")
+
+    p, gait = problem(jnp.linspace(0.0, 1.0, 5)), js.ConstantSignal(jnp.array([0.0, 0.3]))
+    final = eqx.filter_jit(lambda p_, g: p_.simulate(g).q_final)
+    assert _host_callbacks(final.lower(p, gait)) == 0
+    assert _host_callbacks(eqx.filter_jit(p.simulate).lower(gait)) == 0
+    np.testing.assert_array_equal(final(p, gait), p.simulate(gait).q_final)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        problem(jnp.array([0.0, 0.5, 0.25]))
+
+
 def test_a_solve_traced_with_the_checks_off_is_not_reused_where_they_are_needed():
     """Oracle: diffrax's own check that `saveat.ts` increase, which runs inside the solve
     when the times are traced. An optimiser traces its step with equinox's checks off

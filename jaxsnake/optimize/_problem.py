@@ -125,6 +125,10 @@ class GaitProblem(eqx.Module):
     def simulate(self, gait: AbstractSignal, **overrides) -> Trajectory:
         """The trajectory driven by `gait`; `overrides` (e.g. `system=`, `q0=`) replace fields.
 
+        The times were checked when the problem was built: a caller's `jit` that takes the
+        problem as an argument compiles a solve without diffrax's host-callback checks, which
+        JAX's persistent cache can keep (`compiled_step_checks_off`).
+
         **Example:** the rolling disk (m = R = 1, I = ½) pushed from rest by a roll torque
         τ rolls along x with (I + mR²)θ̈ = τ, so x(1) = τ/3 and dx(1)/dτ = 1/3; forward
         mode gives both:
@@ -152,28 +156,34 @@ class GaitProblem(eqx.Module):
             if self.mode == "forward"
             else diffrax.RecursiveCheckpointAdjoint(checkpoints=self.max_steps)
         )
-        return simulate(
-            system,
-            q0,
-            qdot0,
-            t1=self.t1,
-            ts=self.ts,
-            model=self.model,
-            control=self.control_of(gait),
-            rtol=self.rtol,
-            atol=self.atol,
-            max_steps=self.max_steps,
-            solver=self.solver,
-            adjoint=adjoint,
-            linear_solver=self.linear_solver,
-        )
+        # The times were checked when the problem was built. Under a caller's jit that
+        # takes the problem as an argument they are traced, and diffrax would check them
+        # again by host callbacks, which keep the caller's program out of JAX's cache.
+        with compiled_step_checks_off(self):
+            return simulate(
+                system,
+                q0,
+                qdot0,
+                t1=self.t1,
+                ts=self.ts,
+                model=self.model,
+                control=self.control_of(gait),
+                rtol=self.rtol,
+                atol=self.atol,
+                max_steps=self.max_steps,
+                solver=self.solver,
+                adjoint=adjoint,
+                linear_solver=self.linear_solver,
+            )
 
 
 def compiled_step_checks_off(problem: GaitProblem | None):
-    """The context an optimiser traces and lowers its compiled step in: equinox's run-time
-    checks off (`simulation.runtime_checks_off`) where the problem's times were checked on
-    the host, else unchanged. With the checks in, the step holds host callbacks and JAX
-    never caches it, so every process compiled each optimisation again.
+    """The context an optimiser traces and lowers its compiled step in, and
+    `GaitProblem.simulate` traces its solve in: equinox's run-time checks off
+    (`simulation.runtime_checks_off`) where the problem's times were checked on the host
+    (`times_checked`, when it was built), else unchanged. With the checks in, the step
+    holds host callbacks and JAX never caches it, so every process compiled each
+    optimisation again.
 
     Left out with them besides the time checks: lineax's check on the 1×1 solve in the
     implicit derivative of the event time (traced when the step is lowered), which fails
