@@ -57,6 +57,7 @@ from pathlib import Path
 import equinox as eqx
 import jax
 import numpy as np
+from jax.sharding import SingleDeviceSharding
 
 from . import _cache
 from ._files import atomic_write_bytes
@@ -269,7 +270,10 @@ class _Program:
             return exported.call(*leaves)
 
         run.__name__ = run.__qualname__ = name  # the compilation cache's entries are named after it
-        self.call = jax.jit(run)
+        # One placement for every call: jit keys its compilations on whether each argument
+        # is committed to a device, and an optimiser's later rounds pass the committed
+        # outputs of earlier ones, so its round was compiled afresh (10 s) twice more.
+        self.call = jax.jit(run, in_shardings=SingleDeviceSharding(jax.devices()[0]))
         self.out_treedef = out_treedef
         self.out_static = out_static
 

@@ -183,3 +183,37 @@ def test_a_solve_with_host_callbacks_goes_the_ordinary_way():
     metered = js.simulate(js.Heisenberg(), *state, progress_meter=diffrax.TextProgressMeter(), **options)
     np.testing.assert_allclose(metered.q, plain.q, rtol=0, atol=1e-12)
     assert len(_programs._refused - refused) == 1 or _programs.program_directory() is None
+
+
+def test_a_kept_program_compiles_once_for_committed_and_uncommitted_arguments():
+    """Oracle: JAX's compile events, and the first call's outputs bit for bit. jit keys its
+    compilations on whether each argument is committed to a device; an optimiser's later
+    rounds pass the committed outputs of earlier ones, and its round was compiled three
+    times. A kept program places every argument on the default device: one compilation."""
+    import jax
+    from jax import monitoring
+
+    if _programs.program_directory() is None:
+        pytest.skip("the program cache is off (JAXSNAKE_CACHE_DIR=off)")
+    compiles = []
+
+    def listen(event, _, **kw):
+        name = kw.get("fun_name", "")
+        if event.endswith("backend_compile_duration") and "solve_initial_value_problem" in name:
+            compiles.append(name)
+
+    monitoring.register_event_duration_secs_listener(listen)
+    q0, qdot0 = jnp.array([0.1, 0.2, 0.0]), jnp.array([0.3, -0.2, 0.0])
+    options = dict(t1=0.7, ts=jnp.linspace(0.0, 0.7, 7), rtol=1e-8, atol=1e-8)  # shapes of this test only
+    put = functools.partial(jax.device_put, device=jax.devices()[0])
+    try:
+        runs = [
+            js.simulate(js.Heisenberg(), q0, qdot0, **options),  # uncommitted
+            js.simulate(js.Heisenberg(), put(q0), put(qdot0), **options),
+            js.simulate(js.Heisenberg(), jax.jit(lambda q: q + 0.0)(q0), qdot0, **options),
+        ]
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert len(compiles) == 1, compiles
+    for run in runs[1:]:
+        np.testing.assert_array_equal(run.q, runs[0].q)
