@@ -14,8 +14,8 @@ everything the trace depends on:
   leaf of `jax.tree.flatten`) by shape, dtype and weak type, and each array that is a
   constant of the trace (closed over, in a `functools.partial`, in a static field) by
   shape, dtype and a digest of its value;
-- the versions of Python, JAX, jaxlib and the libraries traced (diffrax, equinox, lineax,
-  optimistix, jaxtyping), a digest of jaxsnake's own source files, the backend, JAX's
+- the versions of Python, JAX, jaxlib, NumPy and the libraries traced (diffrax, equinox,
+  lineax, optimistix, optax, chex, jaxtyping), a digest of jaxsnake's own source files, the backend, JAX's
   settings that change a trace (`jax_enable_x64`, the matmul precision, the promotion
   rules, the PRNG) and equinox's run-time check mode.
 
@@ -67,14 +67,22 @@ OFF_VALUES = ("off", "0", "false", "no", "none")
 FORMAT = 1
 SUBDIRECTORY = "programs"
 
-# Packages whose code a key may name by module and qualified name: jaxsnake's own
-# (digested file by file) and the libraries whose versions are in the key.
-NAMED_PACKAGES = frozenset(
-    {"jaxsnake", "diffrax", "equinox", "lineax", "optimistix", "optax", "chex", "jaxtyping", "jax", "jaxlib"}
-    | {"numpy"}
+# The libraries whose versions are in the key, and so the packages whose code a key may
+# name by module and qualified name: those and jaxsnake's own (digested file by file).
+VERSIONED = (
+    "jax",
+    "jaxlib",
+    "numpy",
+    "diffrax",
+    "equinox",
+    "lineax",
+    "optimistix",
+    "optax",
+    "chex",
+    "jaxtyping",
 )
+NAMED_PACKAGES = frozenset({"jaxsnake", *VERSIONED})
 NAMED_BUILTINS = frozenset({"builtins", "math", "operator"})
-VERSIONED = ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix", "optax", "chex", "jaxtyping")
 SCALARS = (bool, int, float, complex, str, bytes, type(None))
 
 
@@ -387,15 +395,19 @@ def _find_or_export(fn, leaves, treedef, static, directory: Path, key: str) -> _
     return program
 
 
-def cached_program(fn):
+def cached_program(fn, when=None):
     """`fn` (an `eqx.filter_jit` function of arrays and static parts, returning a PyTree)
     with its lowered program kept across processes, as the module describes. Same
-    arguments, same results; where the program cache does not apply, `fn(*args)`."""
+    arguments, same results; where the program cache does not apply, `fn(*args)`.
+
+    `when(*args)`, if given, says whether a call can be kept at all (e.g. its times were
+    checked on the host, so its program has no host callbacks); where it is false the
+    call goes the ordinary way without first trying, and failing, to export it."""
 
     @functools.wraps(fn)
     def call(*args):
         directory = program_directory()
-        if directory is None or _debugging():
+        if directory is None or _debugging() or (when is not None and not when(*args)):
             return fn(*args)
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dynamic)

@@ -13,7 +13,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._programs import cached_program
-from ._problem import compiled_step_checks_off
+from ._problem import checked_times, compiled_step_checks_off
 from ._quasi_newton import (
     FROZEN,
     NON_FINITE,
@@ -96,7 +96,8 @@ def _round(problem, objectives, layout, fulls, state, lower, upper, opts, gtol, 
     return jax.vmap(step)(state, values, grads)
 
 
-_kept_round = cached_program(_round)
+# Kept across processes where the times were checked (no host callbacks).
+_kept_round = cached_program(_round, when=lambda problem, *_: checked_times(problem))
 
 
 @dataclasses.dataclass
@@ -172,13 +173,11 @@ def minimize_projected(
     runs = [None if fz else LaneRun([], [], [], [], [], "running", 0, 0) for fz in frozen]
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False, file=sys.stderr)
     times, rounds = [], 0
-    # Checked times: a round without host callbacks, whose program is kept across processes.
-    round_ = _kept_round if problem is not None and problem.times_checked else _round
     while True:
         t = time.perf_counter()
         try:
             with compiled_step_checks_off(problem):
-                state, accepted = round_(
+                state, accepted = _kept_round(
                     problem, objectives, layout, fulls_j, state, lower_j, upper_j, opts, gtol_j, max_iters_j
                 )
             status = np.asarray(state.status)

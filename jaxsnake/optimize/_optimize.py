@@ -17,7 +17,7 @@ from .._programs import cached_program
 from ._bounds import Box
 from ._multistart import LaneRun, minimize_projected
 from ._objectives import AbstractObjective, AugmentedLagrangian, TargetPose
-from ._problem import GaitProblem, compiled_step_checks_off
+from ._problem import GaitProblem, checked_times, compiled_step_checks_off
 from ._quasi_newton import ProjectedLBFGS
 
 STOP_REASONS = (
@@ -178,7 +178,7 @@ def _step(z, opt_state, loss: GaitLoss, optimizer):
     return value, otu.tree_norm(grad), z_new, opt_state, steps, raw_grad
 
 
-_kept_step = cached_program(_step)
+_kept_step = cached_program(_step, when=lambda z, opt_state, loss, optimizer: checked_times(loss.problem))
 
 
 def optimize_gait(
@@ -272,12 +272,10 @@ def optimize_gait(
     best, since_best, reason = math.inf, 0, "max_iters"
     bar = tqdm(total=max_iters, desc=desc, disable=not progress, leave=False)
     step_times, timed_evals = [], 0
-    # Checked times: a step without host callbacks, whose program is kept across processes.
-    step = _kept_step if problem is not None and problem.times_checked else _step
     for it in range(max_iters + 1):
         t_step = time.perf_counter()
         with compiled_step_checks_off(problem):
-            value, gnorm, z_new, new_state, steps, grad = step(z, opt_state, loss, optimizer)
+            value, gnorm, z_new, new_state, steps, grad = _kept_step(z, opt_state, loss, optimizer)
         value, gnorm = float(value), float(gnorm)
         if it > 0:  # the first call compiles
             step_times.append(time.perf_counter() - t_step)
@@ -548,8 +546,10 @@ def _costs_and_residuals(problem, cost, constraint, gaits):
     return jax.vmap(lambda g: _terms(problem, cost, constraint, g))(gaits)
 
 
-# Called where the times were checked (no host callbacks): kept across processes.
-_kept_costs_and_residuals = cached_program(_costs_and_residuals)
+# Kept across processes where the times were checked (no host callbacks).
+_kept_costs_and_residuals = cached_program(
+    _costs_and_residuals, when=lambda problem, *_: checked_times(problem)
+)
 
 
 def _stack_gaits(gaits):
@@ -613,9 +613,8 @@ def optimize_gait_constrained_multistart(
     reasons = ["max_outer"] * B
     multipliers = [None] * B
     residuals = [None] * B
-    costs_and_residuals = _kept_costs_and_residuals if problem.times_checked else _costs_and_residuals
     with compiled_step_checks_off(problem):  # cacheable where the times were checked
-        costs0, _ = costs_and_residuals(problem, cost, constraint, _stack_gaits(gaits))
+        costs0, _ = _kept_costs_and_residuals(problem, cost, constraint, _stack_gaits(gaits))
     rounds, per_eval, memory = 0, float("nan"), None
     for outer in range(max_outer):
         objectives = [
@@ -641,7 +640,7 @@ def optimize_gait_constrained_multistart(
             current[b] = res.gait
             final[b] = res
         with compiled_step_checks_off(problem):
-            costs, cs = costs_and_residuals(problem, cost, constraint, _stack_gaits(current))
+            costs, cs = _kept_costs_and_residuals(problem, cost, constraint, _stack_gaits(current))
         costs, cs = np.asarray(costs), np.asarray(cs)
         for b in np.flatnonzero(~done):
             forward[b] += 1

@@ -177,6 +177,13 @@ class GaitProblem(eqx.Module):
             )
 
 
+def checked_times(problem: GaitProblem | None) -> bool:
+    """Whether `problem`'s times were checked on the host when it was built: then its
+    compiled steps and solves leave diffrax's host-callback checks out, and their
+    programs can be kept across processes (`jaxsnake._programs`)."""
+    return problem is not None and problem.times_checked
+
+
 def compiled_step_checks_off(problem: GaitProblem | None):
     """The context an optimiser traces and lowers its compiled step in, and
     `GaitProblem.simulate` traces its solve in: equinox's run-time checks off
@@ -189,4 +196,4 @@ def compiled_step_checks_off(problem: GaitProblem | None):
     implicit derivative of the event time (traced when the step is lowered), which fails
     only where a trajectory meets the singular set tangentially. There the gradient is not
     finite, and the optimisers stop on it as on any non-finite gradient."""
-    return runtime_checks_off(problem is not None and problem.times_checked)
+    return runtime_checks_off(checked_times(problem))

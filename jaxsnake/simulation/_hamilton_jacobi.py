@@ -110,9 +110,11 @@ def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, checks: str):
     return sol.ts, sol.ys, q, v, c, sol.result._value, sol.stats["num_accepted_steps"]
 
 
-# Their programs kept across processes (`_programs`) where the cache is on.
+# Their programs kept across processes (`_programs`) where the cache is on; the solve's
+# where its times were checked on the host (no host callbacks: `checks`, its last
+# argument, is "off").
 _kept_constraints = cached_program(_constraints)
-_kept_solve = cached_program(_solve)
+_kept_solve = cached_program(_solve, when=lambda *args: args[-1] == "off")
 
 
 def integrate_guler(
@@ -180,9 +182,7 @@ def integrate_guler(
     solver = diffrax.Tsit5() if solver is None else solver
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     checks = checks_key(is_concrete(ts))
-    # Checked times: no host callbacks, so the program can be kept across processes.
-    solve = _kept_solve if checks == "off" else _solve
-    out_ts, ys, q, v, c, result, steps = solve(
+    out_ts, ys, q, v, c, result, steps = _kept_solve(
         _Field(system, times), y0, jnp.asarray(t0, q0.dtype), jnp.asarray(t1, q0.dtype), ts, solver,
         controller, max_steps, checks,
     )  # fmt: skip

@@ -76,10 +76,9 @@ def simulate(
     control = control_argument(control, inputs)
     options = SimulationOptions(**options)
     system, q0, qdot0, p0 = checked_arguments(system, q0, qdot0, p0, control, options)
-    # With its times checked on the host the solve has no host callbacks: its program
-    # can be kept across processes (`_programs`), so that a warm first call skips the trace.
-    solve = cached_solve_initial_value_problem if options.times_checked else solve_initial_value_problem
-    trajectory, state = solve(system, control, q0, qdot0, p0, options, checks_key(options.times_checked))
+    trajectory, state = cached_solve_initial_value_problem(
+        system, control, q0, qdot0, p0, options, checks_key(options.times_checked)
+    )
     check_initial_state(state, options)
     return trajectory
 
@@ -95,7 +94,12 @@ def solve_initial_value_problem(system, control, q0, qdot0, p0, options: Simulat
     return _integrate(problem_from(system, control, state, options), checks), state
 
 
-cached_solve_initial_value_problem = cached_program(solve_initial_value_problem)
+# With its times checked on the host the solve has no host callbacks: its program can be
+# kept across processes (`_programs`), so that a warm first call skips the trace.
+cached_solve_initial_value_problem = cached_program(
+    solve_initial_value_problem,
+    when=lambda *args: args[5].times_checked,  # the options
+)
 
 
 def integrate(problem: SimulationProblem) -> Trajectory:
