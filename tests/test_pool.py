@@ -67,10 +67,12 @@ def reference(y0, args, solver, controller, max_steps=40, event=True):
     return sol.ts, sol.ys, end_code(sol.result), sol.stats["num_accepted_steps"]
 
 
+@pytest.mark.parametrize("multiple", [1, 4], ids=["D=2", "padded to 4"])
 @pytest.mark.parametrize("solver", [diffrax.Tsit5(), diffrax.Dopri8()], ids=["Tsit5", "Dopri8"])
-def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_padding(solver):
+def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_padding(solver, multiple):
     """Nine oscillators on two lanes (so lanes are refilled seven times and the last
-    ones finish in the narrow pool), the last two of them padding: frequencies from 0.3
+    ones finish in the narrow pool), the last two of them padding, and the state (D = 2)
+    integrated as it is and padded with zeros to 4 entries: frequencies from 0.3
     to 3 rad/s so that some reach x = a/2 before t = 3 s and stop there, and one at
     9 rad/s without an event that exhausts the step budget of 40. Every saved value of
     every real element equals `diffeqsolve`'s (to `RTOL`, `ATOL`; the end of a step
@@ -97,9 +99,11 @@ def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_paddi
             args,
             2,
             count=7,
+            multiple=multiple,
         )
     )
     saved_ts, saved_ys, codes, steps = pool(y0s, (omegas, levels))
+    assert saved_ys.shape == (9, TS.shape[0] + 1, 2)  # the padding is not returned
     seen = set()
     for i in range(7):
         ref = reference(y0s[i], (omegas[i], levels[i]), solver, controller)
@@ -116,6 +120,20 @@ def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_paddi
             # located on the dense interpolant, less accurate than the steps
             assert abs(float(t_event) - np.pi / (3 * float(omegas[i]))) < 1e-6
     assert seen == {ENDED_SUCCESSFULLY, ENDED_AT_EVENT, ENDED_AT_MAX_STEPS}
+
+
+def test_the_state_is_padded_only_where_padding_cannot_change_a_step():
+    """Oracle: the rule of `padded_size` (explicit Runge–Kutta stages are entrywise and a
+    PID controller's only use of the size is its norm, which is given the leading
+    entries; an implicit solver's Newton norm would count the padding)."""
+    from jaxsnake.simulation._pool import padded_size
+
+    pid = diffrax.PIDController(rtol=1e-9, atol=1e-9)
+    assert padded_size(14, 4, diffrax.Dopri8(), pid) == 16
+    assert padded_size(2, 8, js.UnrolledRungeKutta(diffrax.Tsit5()), diffrax.ConstantStepSize()) == 8
+    assert padded_size(16, 4, diffrax.Dopri8(), pid) == 16
+    assert padded_size(14, 4, diffrax.Kvaerno5(), pid) == 14
+    assert padded_size(14, 1, diffrax.Dopri8(), pid) == 14
 
 
 def test_a_wide_pool_narrows_and_keeps_every_element_exact():

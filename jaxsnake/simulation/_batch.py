@@ -71,6 +71,17 @@ against 1,650 and 1,989 with 4 lanes and 1,371 and 1,722 with 32; compile 19 s, 
 and 72 s)."""
 
 
+CPU_STATE_MULTIPLE = 4
+"""A CPU device's pool pads the state to a multiple of this many entries (float64 in
+one AVX2 vector; `integrate_pool`'s `multiple`)."""
+
+
+def state_multiple(devices) -> int:
+    """`CPU_STATE_MULTIPLE` where every device is a CPU, else 1 (a GPU's lanes are its
+    vectors, and padding would only add work)."""
+    return CPU_STATE_MULTIPLE if all(d.platform == "cpu" for d in devices) else 1
+
+
 def default_lanes(devices) -> int:
     """`CPU_LOOP_KERNEL_LANES` where every device is a CPU and loop kernels are on, else
     `DEFAULT_LANES`."""
@@ -240,6 +251,7 @@ def _run_chunk(
             (e.system, e.control, e.signs),
             min(lanes, Q),
             count=count[0],
+            multiple=state_multiple(mesh.devices.flat),
         )
 
         def assemble(system, control, y0, signs, saved_ts, saved_ys, code, num_steps):

@@ -28,7 +28,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from ._events import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_OTHERWISE, ENDED_SUCCESSFULLY
-from ._solvers import initial_step
+from ._solvers import UnrolledRungeKutta, initial_step
 
 NARROWING = 8
 """When the queue is empty and at most `lanes // NARROWING` lanes are still running, they
@@ -351,6 +351,48 @@ class _Pool:
         return jax.lax.cond(jnp.any(ended), self.refill, lambda s, _: s, state, ended)
 
 
+class _LeadingNorm(eqx.Module):
+    """A step-size controller's norm of the leading `size` entries (the rest is padding)."""
+
+    norm: Callable
+    size: int = eqx.field(static=True)
+
+    def __call__(self, x):
+        return self.norm(x[: self.size])
+
+
+def padded_size(size: int, multiple: int, solver, controller) -> int:
+    """The state size the pool integrates for `size` entries: the next multiple of
+    `multiple` where padding cannot change a step (an explicit Runge–Kutta solver, whose
+    stages are entrywise, and a controller whose only use of the state's size is its
+    `norm`: `PIDController`, or `ConstantStepSize`, which has none), else `size`."""
+    explicit = isinstance(solver, (diffrax.AbstractERK, UnrolledRungeKutta))
+    sized = isinstance(controller, (diffrax.PIDController, diffrax.ConstantStepSize))
+    if multiple <= 1 or not (explicit and sized):
+        return size
+    return -(-size // multiple) * multiple
+
+
+def _padded(vector_field, condition, controller, size: int, width: int):
+    """The problem on states padded with zeros from `size` to `width` entries: the
+    padding's derivative is zero, so it stays zero, and the controller's norm and the
+    condition read the leading `size` entries only."""
+
+    def padded_field(t, y, args):
+        f = vector_field(t, y[:size], args)
+        return jnp.concatenate([f, jnp.zeros(width - size, f.dtype)])
+
+    padded_condition = None
+    if condition is not None:
+
+        def padded_condition(t, y, args):
+            return condition(t, y[:size], args)
+
+    if isinstance(controller, diffrax.PIDController):
+        controller = eqx.tree_at(lambda c: c.norm, controller, _LeadingNorm(controller.norm, size))
+    return padded_field, padded_condition, controller
+
+
 def integrate_pool(
     vector_field: Callable,
     condition: Callable | None,
@@ -366,6 +408,7 @@ def integrate_pool(
     element_args,
     lanes: int,
     count=None,
+    multiple: int = 1,
 ):
     """Integrate Q initial value problems y' = f(t, y, args_e), y(t0) = y0_e, on a pool
     of `lanes` lanes.
@@ -381,13 +424,25 @@ def integrate_pool(
     - `lanes`: elements integrated at once (1 ≤ lanes ≤ Q). Put the costliest elements
       first: lanes are refilled in queue order, and the last elements to end finish in
       a pool of `lanes // NARROWING` lanes, the very last in a pool of one.
+    - `multiple`: integrate the states padded with zeros to a multiple of this many
+      entries (`padded_size`): the same steps to round-off (XLA may sum the padded stages'
+      products in another order, so a borderline accept can go either way, as between
+      two lanes and one). On a CPU,
+      XLA's dot of a stage's tableau row with the stages computes the entries past the
+      last full SIMD vector one by one, each accumulated through memory: at D = 14 (the
+      thesis board) that took a quarter of the pool's time (`perf`, 2026-12-18), and
+      padding to 16 raised the batch's throughput by a fifth.
 
     **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
     num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
     `SaveAt(ts=ts, t1=True)` (outputs reached, then the final state, then inf).
     """
-    Q, D = y0s.shape
+    Q, size = y0s.shape
     T = ts.shape[0]
+    D = padded_size(size, multiple, solver, controller)
+    if D != size:
+        vector_field, condition, controller = _padded(vector_field, condition, controller, size, D)
+        y0s = jnp.pad(y0s, ((0, 0), (0, D - size)))
     arg_arrays, arg_static = eqx.partition(element_args, eqx.is_array)
     pool = _Pool(
         vector_field, condition, root_finder, solver, controller, t0, t1, ts, dt0, max_steps, y0s,
@@ -450,4 +505,4 @@ def integrate_pool(
     rows = jnp.arange(Q)
     saved_ts = saved_ts.at[rows, k].set(t_end)
     saved_ys = saved_ys.at[rows, k].set(y_end)
-    return saved_ts, saved_ys, code, ends.accepted[:Q]
+    return saved_ts, saved_ys[..., :size], code, ends.accepted[:Q]
