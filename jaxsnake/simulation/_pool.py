@@ -90,11 +90,9 @@ def _write_rows(buffer, index, values):
 
 
 def _clip_floor(t1):
-    # diffeqsolve rounds a step end within 100 ULPs of t1 to t1
-    floor = t1
-    for _ in range(100):
-        floor = eqxi.prevbefore(floor)
-    return floor
+    # diffeqsolve rounds a step end within 100 ULPs of t1 to t1. A loop, not 100 copies
+    # of `prevbefore` (1,200 of the batch's 8,900 HLO operations, each compiled)
+    return jax.lax.fori_loop(0, 100, lambda _, t: eqxi.prevbefore(t), jnp.asarray(t1))
 
 
 class Lane(eqx.Module):
