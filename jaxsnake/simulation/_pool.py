@@ -127,13 +127,16 @@ class Ends(eqx.Module):
 
 class PoolState(eqx.Module):
     """The carry of the pool's while loops: the lanes, the output buffers (row Q: idle),
-    the end records and the number of elements taken from the queue."""
+    the end records, the number of elements taken from the queue, and whether the lanes
+    are still to be started (the first pass of the loop starts them, so that `start`,
+    with its right-hand sides, is compiled once, in the loop)."""
 
     lanes: Lane
     out_ts: Float[Array, "Q+1 T"]
     out_ys: Float[Array, "Q+1 T D"]
     ends: Ends
     queued: Int[Array, ""]
+    unstarted: Bool[Array, ""]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -336,7 +339,11 @@ class _Pool:
         following = jnp.where(following < self.count, following, Q)
         fresh = jax.vmap(self.start)(following)
         return dataclasses.replace(
-            state, lanes=_select(ended, fresh, lanes), ends=ends, queued=state.queued + jnp.sum(ended)
+            state,
+            lanes=_select(ended, fresh, lanes),
+            ends=ends,
+            queued=state.queued + jnp.sum(ended),
+            unstarted=jnp.zeros((), bool),
         )
 
     def body(self, state: PoolState) -> PoolState:
@@ -345,7 +352,8 @@ class _Pool:
             state, lanes=_select(active, jax.vmap(self.step)(state.lanes), state.lanes)
         )
         state = self.save_outputs(state, active)
-        ended = active & ~jax.vmap(self.running)(state.lanes)
+        # before the first pass every lane is idle (element Q) and taken as ended
+        ended = (active & ~jax.vmap(self.running)(state.lanes)) | state.unstarted
         return jax.lax.cond(jnp.any(ended), self.refill, lambda s, _: s, state, ended)
 
 
@@ -447,7 +455,9 @@ def integrate_pool(
         arg_arrays, arg_static, Q if count is None else count, _clip_floor(t1),
     )  # fmt: skip
     dtype = y0s.dtype
-    first = jax.vmap(pool.start)(jnp.where(jnp.arange(lanes) < pool.count, jnp.arange(lanes), Q))
+    # idle lanes (element Q, zeros), started by the loop's first pass (`PoolState.unstarted`)
+    shapes = jax.eval_shape(jax.vmap(pool.start), jnp.arange(lanes))
+    first = dataclasses.replace(jax.tree.map(_zeros, shapes), e=jnp.full(lanes, Q, shapes.e.dtype))
     last = None
     if condition is not None:
         last = jax.tree.map(lambda x: jnp.zeros((Q + 1,) + x.shape[1:], x.dtype), first.last)
@@ -462,7 +472,8 @@ def integrate_pool(
             accepted=jnp.zeros(Q + 1, jnp.int32),
             last=last,
         ),
-        queued=jnp.asarray(lanes),
+        queued=jnp.asarray(0),
+        unstarted=jnp.ones((), bool),
     )
     for width in _narrowings(lanes):
         # until the queue is empty and at most `width` lanes still run; they move on
@@ -471,12 +482,13 @@ def integrate_pool(
 
         def wide(state, width=width):
             active = state.lanes.e < Q
-            return jnp.any(active) & ((state.queued < pool.count) | (jnp.sum(active) > width))
+            going = jnp.any(active) | state.unstarted
+            return going & ((state.queued < pool.count) | (jnp.sum(active) > width))
 
         state = jax.lax.while_loop(wide, pool.body, state)
         keep = jnp.argsort(~(state.lanes.e < Q), stable=True)[:width]
         state = dataclasses.replace(state, lanes=jax.tree.map(lambda x: x[keep], state.lanes))
-    state = jax.lax.while_loop(lambda s: jnp.any(s.lanes.e < Q), pool.body, state)
+    state = jax.lax.while_loop(lambda s: jnp.any(s.lanes.e < Q) | s.unstarted, pool.body, state)
     ends = state.ends
     t_end, y_end, code = ends.t[:Q], ends.y[:Q], ends.code[:Q]
     if condition is not None:
