@@ -210,11 +210,16 @@ def _run_chunk(
     non-array parts are static outputs of the jit)."""
     e_arr, e_static = eqx.partition(elements, eqx.is_array)
     s_arr, s_static = eqx.partition(shared, eqx.is_array)
+    # the options' arrays (times, tolerances) enter as replicated inputs, not as values
+    # closed over from outside: a time from t0 and one from a step would then have the
+    # same type, and the jitted right-hand side is traced and compiled once, not twice
+    o_arr, o_static = eqx.partition(options, eqx.is_array)
     static_out = []
 
-    def local(e, count, s):
+    def local(e, count, s, o):
         e = eqx.combine(e, e_static)
         shared_system, shared_control = eqx.combine(s, s_static)
+        options = eqx.combine(o, o_static)
         Q = e.y0.shape[0]
         spread = lambda x: jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (Q,) + leaf.shape), x)  # noqa: E731
         system = e.system if e.system is not None else spread(shared_system)
@@ -264,9 +269,9 @@ def _run_chunk(
         return eqx.filter_vmap(assemble)(system, control, e.y0, e.signs, *saved)
 
     sharded = jax.shard_map(
-        local, mesh=mesh, in_specs=(P(_AXIS), P(_AXIS), P()), out_specs=P(_AXIS), check_vma=False
+        local, mesh=mesh, in_specs=(P(_AXIS), P(_AXIS), P(), P()), out_specs=P(_AXIS), check_vma=False
     )
-    arrays = sharded(e_arr, counts, s_arr)
+    arrays = sharded(e_arr, counts, s_arr, o_arr)
     return eqx.combine(arrays, static_out[0])
 
 
