@@ -141,7 +141,6 @@ def _vector_field(dynamics: Dynamics, t, y, args):
     return dynamics.evaluate(t, y, args)
 
 
-@eqx.filter_jit  # traced once: the event's check, its root find and the status use it
 def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu", scalarize: bool = False):
     """(rank indicator, matrix indicator) at q: real numbers that vanish where the
     constraint one-forms lose rank and where the system matrix K(q) is singular.
@@ -153,8 +152,15 @@ def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu",
     by the Schur complement (`mechanics.block_det`) instead of an LU factorisation;
     `scalarize` evaluates them as a scalar program (`scalarize`).
     """
+    # every argument positional: the jit's cache keys a defaulted argument apart from a
+    # given one, and the three call patterns were traced (and compiled) three times
+    return _singularity_indicators(system, q, linear_solver, scalarize)
+
+
+@eqx.filter_jit  # traced once: the event's check, its root find and the status use it
+def _singularity_indicators(system: AbstractSystem, q, linear_solver: str, scalarize: bool):
     if scalarize:
-        return scalar_program(lambda s, x: singularity_indicators(s, x, linear_solver))(system, q)
+        return scalar_program(lambda s, x: _singularity_indicators(s, x, linear_solver, False))(system, q)
     n = num_coordinates(system)
     rank = system.constraint_rank_indicator(q[:n])
     K = system_matrix(system, q)
