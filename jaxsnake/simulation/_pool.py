@@ -431,13 +431,13 @@ def integrate_pool(
       first: lanes are refilled in queue order, and the last elements to end finish in
       a pool of `lanes // NARROWING` lanes, the very last in a pool of one.
     - `multiple`: integrate the states padded with zeros to a multiple of this many
-      entries (`padded_size`): the same steps to round-off (XLA may sum the padded stages'
-      products in another order, so a borderline accept can go either way, as between
-      two lanes and one). On a CPU,
-      XLA's dot of a stage's tableau row with the stages computes the entries past the
-      last full SIMD vector one by one, each accumulated through memory: at D = 14 (the
-      thesis board) that took a quarter of the pool's time (`perf`, 2026-12-18), and
-      padding to 16 raised the batch's throughput by a fifth.
+      entries (`padded_size`). The steps are the same to round-off: XLA may round the
+      padded error estimate's last bits differently, so a borderline accept can go either
+      way, as between two lanes and one. Why: on a CPU, XLA's dot of a stage's tableau
+      row with the stages computes the entries past the last full SIMD vector one by
+      one, each accumulated through memory. At D = 14 (the thesis board) that took a
+      quarter of the pool's time (`perf`, 2026-12-18); padded to 16, the batch's
+      throughput rose by a fifth.
 
     **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
     num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
