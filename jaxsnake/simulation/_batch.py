@@ -76,16 +76,20 @@ CPU_STATE_MULTIPLE = 4
 one AVX2 vector; `integrate_pool`'s `multiple`)."""
 
 
+def _all_cpus(devices) -> bool:
+    return all(d.platform == "cpu" for d in devices)
+
+
 def state_multiple(devices) -> int:
     """`CPU_STATE_MULTIPLE` where every device is a CPU, else 1 (a GPU's lanes are its
     vectors, and padding would only add work)."""
-    return CPU_STATE_MULTIPLE if all(d.platform == "cpu" for d in devices) else 1
+    return CPU_STATE_MULTIPLE if _all_cpus(devices) else 1
 
 
 def default_lanes(devices) -> int:
     """`CPU_LOOP_KERNEL_LANES` where every device is a CPU and loop kernels are on, else
     `DEFAULT_LANES`."""
-    if loop_kernels() and all(d.platform == "cpu" for d in devices):
+    if loop_kernels() and _all_cpus(devices):
         return CPU_LOOP_KERNEL_LANES
     return DEFAULT_LANES
 
