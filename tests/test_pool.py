@@ -77,7 +77,8 @@ def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_paddi
     9 rad/s without an event that exhausts the step budget of 40. Every saved value of
     every real element equals `diffeqsolve`'s (to `RTOL`, `ATOL`; the end of a step
     budget aside), the codes and step counts match, and the event time equals the
-    closed form π/(3ω)."""
+    closed form π/(3ω). The padded case also takes the caller's knowledge: the platform
+    (only its form of the pool traced) and the condition's sign at t0 (not evaluated)."""
     omegas = jnp.array([0.3, 3.0, 0.5, 2.0, 1.0, 9.0, 2.5, 9.0, 9.0])
     amps = jnp.array([1.0, 2.0, 0.5, 1.5, 1.0, 3.0, 0.7, 1.0, 1.0])
     levels = (0.5 * amps).at[5].set(-10.0)
@@ -100,6 +101,8 @@ def test_pool_takes_diffeqsolves_steps_with_refills_events_step_limits_and_paddi
             2,
             count=7,
             multiple=multiple,
+            platform=None if multiple == 1 else jax.default_backend(),
+            sign_at_t0=None if multiple == 1 else 1.0,  # x(0) = a > a/2, and > -10
         )
     )
     saved_ts, saved_ys, codes, steps = pool(y0s, (omegas, levels))

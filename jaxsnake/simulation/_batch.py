@@ -80,6 +80,13 @@ def _all_cpus(devices) -> bool:
     return all(d.platform == "cpu" for d in devices)
 
 
+def _platform(devices) -> str | None:
+    """The platform of every device (the pool then traces only its form for it), or
+    `None` for a mixed set."""
+    platforms = {d.platform for d in devices}
+    return platforms.pop() if len(platforms) == 1 else None
+
+
 def state_multiple(devices) -> int:
     """`CPU_STATE_MULTIPLE` where every device is a CPU, else 1 (a GPU's lanes are its
     vectors, and padding would only add work)."""
@@ -261,6 +268,9 @@ def _run_chunk(
             min(lanes, Q),
             count=count[0],
             multiple=state_multiple(mesh.devices.flat),
+            platform=_platform(mesh.devices.flat),
+            # the margins are positive at t0: `check_initial_state` raises where they are not
+            sign_at_t0=1.0,
         )
 
         def assemble(system, control, y0, signs, saved_ts, saved_ys, code, num_steps):

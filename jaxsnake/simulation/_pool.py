@@ -17,6 +17,7 @@ for gradients).
 """
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import diffrax
@@ -58,7 +59,16 @@ def _zeros(shape):
     return jnp.zeros(shape.shape, shape.dtype)
 
 
-def _write_rows(buffer, index, values):
+def _on_platform(platform: str | None, *args, cpu, default):
+    """`cpu(*args)` or `default(*args)`: chosen now where the caller knows the `platform`
+    the program is compiled for, else by `jax.lax.platform_dependent` at lowering (which
+    traces, lowers and compiles both)."""
+    if platform is None:
+        return jax.lax.platform_dependent(*args, cpu=cpu, default=default)
+    return (cpu if platform == "cpu" else default)(*args)
+
+
+def _write_rows(buffer, index, values, platform: str | None = None):
     """`buffer.at[index].set(values)`: lane i writes `values[i]` at `buffer[index_i]`,
     where `index` is a tuple of (L,) integer arrays addressing the leading axes of
     `buffer` (lanes with nothing to write all address the spare row, where the last
@@ -86,7 +96,7 @@ def _write_rows(buffer, index, values):
 
         return jax.lax.fori_loop(0, lanes, write, buffer)
 
-    return jax.lax.platform_dependent(buffer, index, values, cpu=loop, default=scatter)
+    return _on_platform(platform, buffer, index, values, cpu=loop, default=scatter)
 
 
 def _clip_floor(t1):
@@ -161,6 +171,17 @@ class _Pool:
     arg_static: PyTree
     count: Int[Array, ""]
     floor: Float[Array, ""]  # step ends above it are rounded to t1 (`_clip_floor`)
+    platform: str | None  # what the program is compiled for, where known (`_on_platform`)
+    sign_at_t0: float | None  # the condition's sign at t0, where known
+
+    def write(self, buffer, index, values):
+        return _write_rows(buffer, index, values, self.platform)
+
+    @functools.cached_property
+    def started(self) -> Callable:
+        """`start`, jitted: the idle lanes' template (`eval_shape`) and the refill then
+        share one trace of it (and of its right-hand sides and condition)."""
+        return jax.jit(self.start)
 
     @property
     def Q(self) -> int:
@@ -200,8 +221,17 @@ class _Pool:
             event=jnp.zeros((), bool),
             keep=jnp.zeros((), bool),
             last=(t0_, t0_, jax.tree.map(_zeros, shapes[2])),
-            value=None if self.condition is None else self.condition(t0, y0, args),
+            value=self.value_at_t0(t0, y0, args),
         )
+
+    def value_at_t0(self, t0, y0, args):
+        """The condition at t0 (only its sign is used): its known sign, if given, saves
+        an evaluation in every refill and a compiled copy of the condition."""
+        if self.condition is None:
+            return None
+        if self.sign_at_t0 is not None:
+            return jnp.asarray(self.sign_at_t0, y0.dtype)
+        return self.condition(t0, y0, args)
 
     def running(self, lane: Lane):
         return (lane.tprev < self.t1) & ~lane.failed & ~lane.event & (lane.steps < self.max_steps)
@@ -262,8 +292,8 @@ class _Pool:
             t = ts[jnp.minimum(k, T - 1)]
             rows = jnp.where(now, lanes.e, Q)
             column = jnp.broadcast_to(k, rows.shape)
-            out_ts = _write_rows(out_ts, (rows, column), jnp.broadcast_to(t, rows.shape))
-            out_ys = _write_rows(out_ys, (rows, column), jax.vmap(self.interpolate)(lanes.last, t))
+            out_ts = self.write(out_ts, (rows, column), jnp.broadcast_to(t, rows.shape))
+            out_ys = self.write(out_ys, (rows, column), jax.vmap(self.interpolate)(lanes.last, t))
             return k + now.astype(jnp.int32), out_ts, out_ys
 
         k, out_ts, out_ys = jax.lax.while_loop(
@@ -307,7 +337,7 @@ class _Pool:
 
             return jax.lax.fori_loop(0, Q, one, (t_end, y_end, jnp.ones(Q, bool)))
 
-        return jax.lax.platform_dependent(hit, last, t_end, y_end, cpu=where_hit, default=everywhere)
+        return _on_platform(self.platform, hit, last, t_end, y_end, cpu=where_hit, default=everywhere)
 
     def finish(self, lane: Lane):
         """The final time, state and end code of a lane whose element has ended (an
@@ -325,19 +355,19 @@ class _Pool:
         rows = jnp.where(ended, lanes.e, Q)
         last = ends.last
         if self.condition is not None:
-            last = jax.tree.map(lambda b, x: _write_rows(b, (rows,), x), ends.last, lanes.last)
+            last = jax.tree.map(lambda b, x: self.write(b, (rows,), x), ends.last, lanes.last)
         ends = Ends(
-            t=_write_rows(ends.t, (rows,), t_end),
-            y=_write_rows(ends.y, (rows,), y_end),
-            code=_write_rows(ends.code, (rows,), code),
-            accepted=_write_rows(ends.accepted, (rows,), lanes.accepted),
+            t=self.write(ends.t, (rows,), t_end),
+            y=self.write(ends.y, (rows,), y_end),
+            code=self.write(ends.code, (rows,), code),
+            accepted=self.write(ends.accepted, (rows,), lanes.accepted),
             last=last,
         )
         # a scan, not `cumsum`: XLA:CPU lowers that to a reduce-window, which (like a
         # scatter) keeps the loop from being compiled into one kernel
         following = state.queued + jax.lax.associative_scan(jnp.add, ended.astype(jnp.int32)) - 1
         following = jnp.where(following < self.count, following, Q)
-        fresh = jax.vmap(self.start)(following)
+        fresh = jax.vmap(self.started)(following)
         return dataclasses.replace(
             state,
             lanes=_select(ended, fresh, lanes),
@@ -415,6 +445,8 @@ def integrate_pool(
     lanes: int,
     count=None,
     multiple: int = 1,
+    platform: str | None = None,
+    sign_at_t0: float | None = None,
 ):
     """Integrate Q initial value problems y' = f(t, y, args_e), y(t0) = y0_e, on a pool
     of `lanes` lanes.
@@ -438,6 +470,12 @@ def integrate_pool(
       one, each accumulated through memory. At D = 14 (the thesis board) that took a
       quarter of the pool's time (`perf`, 2026-12-18); padded to 16, the batch's
       throughput rose by a fifth.
+    - `platform`: the platform the program is compiled for ("cpu", "gpu", …), where
+      the caller knows it: the pool's CPU and other forms (`_write_rows`, `locate_all`)
+      are then chosen when tracing, and only one is traced, lowered and compiled
+      (`None`: both, chosen at lowering).
+    - `sign_at_t0`: the sign of `condition` at t0 where the caller knows it for every
+      element (`None`: it is evaluated, as `diffeqsolve` does).
 
     **Returns:** `(saved_ts (Q, T + 1), saved_ys (Q, T + 1, D), code (Q,),
     num_accepted_steps (Q,))`, laid out as `diffeqsolve`'s `sol.ts`, `sol.ys` for
@@ -452,11 +490,11 @@ def integrate_pool(
     arg_arrays, arg_static = eqx.partition(element_args, eqx.is_array)
     pool = _Pool(
         vector_field, condition, root_finder, solver, controller, t0, t1, ts, dt0, max_steps, y0s,
-        arg_arrays, arg_static, Q if count is None else count, _clip_floor(t1),
+        arg_arrays, arg_static, Q if count is None else count, _clip_floor(t1), platform, sign_at_t0,
     )  # fmt: skip
     dtype = y0s.dtype
     # idle lanes (element Q, zeros), started by the loop's first pass (`PoolState.unstarted`)
-    shapes = jax.eval_shape(jax.vmap(pool.start), jnp.arange(lanes))
+    shapes = jax.eval_shape(jax.vmap(pool.started), jnp.arange(lanes))
     first = dataclasses.replace(jax.tree.map(_zeros, shapes), e=jnp.full(lanes, Q, shapes.e.dtype))
     last = None
     if condition is not None:

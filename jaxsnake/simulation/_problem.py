@@ -164,8 +164,9 @@ def _initial_state(system, control, q0, qdot0, p0, t0, model, formulation, linea
         y0 = jnp.concatenate([q0, qdot0])
     # Signs and diagnostics: nothing is differentiated through them.
     fixed, q_, qdot_ = without_gradient((system, q0, qdot0))
-    signs = jnp.sign(jnp.stack(singularity_indicators(fixed, q_, linear_solver)))
-    rank, matrix = singularity_indicators(fixed, q_)
+    # one program for the signs and the checks' magnitudes (the same quantities to round-off)
+    rank, matrix = singularity_indicators(fixed, q_, linear_solver)
+    signs = jnp.sign(jnp.stack([rank, matrix]))
     W = fixed.constraint_forms(q_[:n])
     residual = jnp.zeros((), q0.dtype)
     if model == "nonholonomic" and W.shape[0]:
