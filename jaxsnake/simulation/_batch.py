@@ -147,7 +147,8 @@ def _batch_size(args: dict, names: Sequence[str]) -> int:
 
 
 def _element(x, i: int = 0):
-    return jax.tree.map(lambda leaf: leaf[i] if eqx.is_array(leaf) else leaf, x)
+    # indexed on the host: an eager index of a JAX array compiles a program per shape
+    return jax.tree.map(lambda leaf: np.asarray(leaf)[i] if eqx.is_array(leaf) else leaf, x)
 
 
 class _Elements(eqx.Module):
@@ -169,7 +170,8 @@ def _prepare(args: dict, names: tuple[str, ...], options: SimulationOptions) -> 
     first = {n: (_element(args[n]) if n in names else args[n]) for n in BATCHABLE}
     check_arguments(first["system"], first["q0"], first["qdot0"], first["p0"], first["control"], options)
     axes = tuple(0 if n in names else None for n in ("system", "control", "q0", "qdot0", "p0"))
-    prepare = eqx.filter_vmap(initial_state, in_axes=axes + (None,))
+    # one jit around the vmap: its axis moves are then in the one compiled program
+    prepare = eqx.filter_jit(eqx.filter_vmap(initial_state, in_axes=axes + (None,)))
     state = prepare(args["system"], args["control"], args["q0"], args["qdot0"], args["p0"], options)
     check_initial_state(state, options, batched=True)
     return _Elements(
@@ -435,7 +437,8 @@ def simulate_batch(
 
     def gather(*xs):
         x = np.concatenate(xs)
-        return jnp.asarray(x if inverse is None else x[inverse])
+        # `device_put`, not `jnp.asarray`: that compiles a program (`stage`) per shape
+        return jax.device_put(x if inverse is None else x[inverse])
 
     return eqx.combine(jax.tree.map(gather, *pieces), template)
 
