@@ -138,15 +138,18 @@ def _pad(x, N):
 def initial_state(system, control, q0, qdot0, p0, options: SimulationOptions) -> InitialState:
     """The `InitialState` of one element (vmappable): velocities from `p0` if given, the
     actuated coordinates put on a prescribed motion, y0 of the formulation and the
-    diagnostics. Compiled once per model, formulation and linear solver (eager autodiff
-    of L takes tens of milliseconds per call), whatever the other options."""
+    diagnostics. Compiled once per model, formulation, linear solver and `scalarize`
+    (eager autodiff of L takes tens of milliseconds per call), whatever the other options."""
+    o = options
     return _initial_state(
-        system, control, q0, qdot0, p0, options.t0, options.model, options.formulation, options.linear_solver
+        system, control, q0, qdot0, p0, o.t0, o.model, o.formulation, o.linear_solver, o.scalarize
     )
 
 
 @eqx.filter_jit
-def _initial_state(system, control, q0, qdot0, p0, t0, model, formulation, linear_solver) -> InitialState:
+def _initial_state(
+    system, control, q0, qdot0, p0, t0, model, formulation, linear_solver, scalarize
+) -> InitialState:
     n = num_coordinates(system)
     N = model_dimension(system, model)
     q0, qdot0 = _pad(q0, N), _pad(qdot0, N)
@@ -165,7 +168,7 @@ def _initial_state(system, control, q0, qdot0, p0, t0, model, formulation, linea
     # Signs and diagnostics: nothing is differentiated through them.
     fixed, q_, qdot_ = without_gradient((system, q0, qdot0))
     # one program for the signs and the checks' magnitudes (the same quantities to round-off)
-    rank, matrix = singularity_indicators(fixed, q_, linear_solver)
+    rank, matrix = singularity_indicators(fixed, q_, linear_solver, scalarize)
     signs = jnp.sign(jnp.stack([rank, matrix]))
     W = fixed.constraint_forms(q_[:n])
     residual = jnp.zeros((), q0.dtype)

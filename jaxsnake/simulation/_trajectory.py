@@ -140,9 +140,10 @@ def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Traject
     y_final = saved_ys[last]
     valid = jnp.arange(ts.shape[0]) < last
     # The status is an integer: no derivative is taken through the final margins.
-    end = status(
-        code, *singularity_margins(*without_gradient((system, y_final)), N, problem.signs, o.linear_solver)
+    margins = singularity_margins(
+        *without_gradient((system, y_final)), N, problem.signs, o.linear_solver, o.scalarize
     )
+    end = status(code, *margins)
     ys = jnp.where(valid[:, None], saved_ys[:-1], problem.y0)
     L = model_lagrangian(system, o.model)
     n = num_coordinates(system)
