@@ -431,14 +431,18 @@ def simulate_batch(
             part, counts = chunk_args(start, stop)
             out = _run_chunk(part, counts, shared, options, mesh, lanes)
             arrays, template = eqx.partition(out, eqx.is_array)
-            pieces.append(jax.tree.map(lambda x: _to_host(x)[undeal][: stop - start], arrays))
+            pieces.append(jax.tree.map(_to_host, arrays))
             bar.update(stop - start)
-    inverse = None if order is None else np.argsort(order)
+    # where each element's row is in the chunks' outputs laid end to end: undealt, the
+    # padding skipped, in the original order (one gather of each leaf instead of three)
+    rows = (np.arange(0, B, chunk)[:, None] + undeal[None, :]).reshape(-1)[:B]
+    if order is not None:
+        rows = rows[np.argsort(order)]
 
     def gather(*xs):
-        x = np.concatenate(xs)
+        x = xs[0] if len(xs) == 1 else np.concatenate(xs)
         # `device_put`, not `jnp.asarray`: that compiles a program (`stage`) per shape
-        return jax.device_put(x if inverse is None else x[inverse])
+        return jax.device_put(x[rows])
 
     return eqx.combine(jax.tree.map(gather, *pieces), template)
 
