@@ -19,6 +19,13 @@ def timed(fn):
     return out, time.perf_counter() - start
 
 
+def best_of(fn, repeats: int = 3):
+    """`(fn(), least seconds)` over `repeats` timed calls: on a shared machine one call
+    can take twice as long as the next, and the least is the cost of the work."""
+    runs = [timed(fn) for _ in range(repeats)]
+    return runs[-1][0], min(seconds for _, seconds in runs)
+
+
 def ratio(row: dict) -> float | None:
     """How far ahead of its reference a row is (above 1: ahead)."""
     value, ref = row.get("value"), row.get("reference")

@@ -24,6 +24,7 @@ import numpy as np
 
 M_, R_, J0_, J1_ = 3.0, 0.5, 1.0, 1.0  # (2.25)
 T1, TOL = 10.0, 1e-8
+REPEATS = 3  # timed runs of each loop; the least counts
 MAX_STEPS = 16384  # as bench_batch's (diffrax's max_steps): a loop stops there too
 MISSING = "numba and CyRK are not installed: the CyRK reference rows are skipped (pip install '.[bench]')"
 
@@ -212,10 +213,13 @@ def run_loops(sets: list[np.ndarray], ts: np.ndarray) -> dict:
     for name, loop in loops.items():
         loop(sets[0][:2], ts, np.zeros((2, 1), np.int64))  # compile
         for k, y0s in enumerate(sets):
-            counts = np.zeros((y0s.shape[0], 1), np.int64)
-            start = time.perf_counter()
-            ys, ok = loop(y0s, ts, counts)
-            out[f"{name}_{k}_seconds"] = np.array(time.perf_counter() - start)
+            seconds = []
+            for _ in range(REPEATS):  # the least of three, as the batch's figures
+                counts = np.zeros((y0s.shape[0], 1), np.int64)
+                start = time.perf_counter()
+                ys, ok = loop(y0s, ts, counts)
+                seconds.append(time.perf_counter() - start)
+            out[f"{name}_{k}_seconds"] = np.array(min(seconds))
             out[f"{name}_{k}_ys"], out[f"{name}_{k}_ok"], out[f"{name}_{k}_evals"] = ys, ok, counts[:, 0]
         states = np.concatenate([s[:32] for s in sets])
         out[f"{name}_cost"] = np.array(cost(name, states))

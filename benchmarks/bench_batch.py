@@ -18,6 +18,9 @@ with `numpy_rhs` under `@njit` and with a closed-form Schur right-hand side, on 
 conditions and on a second set with |φ(0)| ∈ [0.15, 0.4]; the limit row is the hand-coded
 loop's evaluations × one hand-coded evaluation's measured cost / the threads.
 
+Each throughput is the least time of three calls after the compile, on both sides (the
+CyRK loops' too): on this shared machine one call can take twice as long as the next.
+
 Run: `python benchmarks/bench_batch.py` (prints a table; `--json` prints the rows as
 one JSON line for `jaxsnake bench`). It makes one host device per CPU core
 (`XLA_FLAGS=--xla_force_host_platform_device_count`) before JAX starts.
@@ -43,7 +46,7 @@ import diffrax  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from _harness import report, timed  # noqa: E402
+from _harness import best_of, report, timed  # noqa: E402
 from _references import missing, numpy_rhs  # noqa: E402
 
 import jaxsnake as js  # noqa: E402
@@ -163,18 +166,19 @@ def run(
             **(kw | extra),
         )
 
+    # each figure the least of three calls after the compile (the CyRK loops likewise)
     first, t_first = timed(batch)
-    traj, t_batch = timed(batch)
+    traj, t_batch = best_of(batch)
     timed(lambda: batch(devices=jax.devices()[:1]))  # compile for the one-device mesh
-    _, t_batch_1dev = timed(lambda: batch(devices=jax.devices()[:1]))
-    _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
-    _, t_noevent = timed(lambda: batch(stop_at_singularity=False))
+    _, t_batch_1dev = best_of(lambda: batch(devices=jax.devices()[:1]))
+    timed(lambda: batch(stop_at_singularity=False))
+    _, t_noevent = best_of(lambda: batch(stop_at_singularity=False))
     _, q0_b, qdot0_b = initial_conditions(n, seed=1, away=True)
-    traj_b, t_batch_b = timed(lambda: batch(q0=q0_b, qdot0=qdot0_b))
+    traj_b, t_batch_b = best_of(lambda: batch(q0=q0_b, qdot0=qdot0_b))
     # the previous settings beside them (array rhs, unrolled stages)
     prev_first, t_prev_first = timed(lambda: batch(**PREVIOUS))
-    _, t_prev = timed(lambda: batch(**PREVIOUS))
-    _, t_prev_b = timed(lambda: batch(q0=q0_b, qdot0=qdot0_b, **PREVIOUS))
+    _, t_prev = best_of(lambda: batch(**PREVIOUS))
+    _, t_prev_b = best_of(lambda: batch(q0=q0_b, qdot0=qdot0_b, **PREVIOUS))
     status = np.bincount(np.asarray(traj.status), minlength=5)
     steps = np.asarray(traj.num_steps)
 
