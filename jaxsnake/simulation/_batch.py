@@ -76,15 +76,15 @@ CPU_STATE_MULTIPLE = 4
 one AVX2 vector; `integrate_pool`'s `multiple`)."""
 
 
-def _all_cpus(devices) -> bool:
-    return all(d.platform == "cpu" for d in devices)
-
-
 def _platform(devices) -> str | None:
     """The platform of every device (the pool then traces only its form for it), or
     `None` for a mixed set."""
     platforms = {d.platform for d in devices}
     return platforms.pop() if len(platforms) == 1 else None
+
+
+def _all_cpus(devices) -> bool:
+    return _platform(devices) == "cpu"
 
 
 def state_multiple(devices) -> int:
