@@ -124,43 +124,39 @@ def _user_threshold(xla_flags: str) -> int | None:
     return None
 
 
-def _backends_started() -> bool:
-    """Whether JAX has started a backend (XLA has then read `XLA_FLAGS` for good)."""
-    from jax._src import xla_bridge
-
-    return xla_bridge.backends_are_initialized()
-
-
-def _apply(rule, env_var: str) -> str:
-    """Set `XLA_FLAGS` as `rule(XLA_FLAGS, $env_var)` says; returns the rule's state."""
-    new_flags, state = rule(os.environ.get("XLA_FLAGS"), os.environ.get(env_var))
-    if new_flags is not None:
-        os.environ["XLA_FLAGS"] = new_flags
-    return state
-
-
 def enable_loop_kernels_from_env() -> str:
     """At import: add the loop-kernel option to `XLA_FLAGS` where it can still take
     effect (see the module's docstring). Returns the state, as `loop_kernels()` does."""
     global _state
-    if _backends_started():
-        _state = "user" if "xla_backend_extra_options" in os.environ.get("XLA_FLAGS", "") else "too late"
-    else:
-        _state = _apply(loop_kernel_flags, ENV_VAR)
+    from jax._src import xla_bridge
+
+    if xla_bridge.backends_are_initialized():
+        flags = os.environ.get("XLA_FLAGS", "")
+        _state = "user" if "xla_backend_extra_options" in flags else "too late"
+        return _state
+    new_flags, _state = loop_kernel_flags(os.environ.get("XLA_FLAGS"), os.environ.get(ENV_VAR))
+    if new_flags is not None:
+        os.environ["XLA_FLAGS"] = new_flags
     return _state
 
 
 def choose_fusion_emitters_from_env() -> str:
     """At import: add the emitter option to `XLA_FLAGS` where it can still take effect
     (see the module's docstring). Returns the state (`fusion_emitter_flags`), or
-    `"too late"` where a backend had started, or `"untested jaxlib"`."""
+    `"too late"` where a backend had started."""
     global _fusion_state
-    if _backends_started():
+    from jax._src import xla_bridge
+
+    if xla_bridge.backends_are_initialized():
         _fusion_state = "too late"
-    elif not _jaxlib_knows_the_emitter_option():
+        return _fusion_state
+    if not _jaxlib_knows_the_emitter_option():
         _fusion_state = "untested jaxlib"
-    else:
-        _fusion_state = _apply(fusion_emitter_flags, FUSION_ENV_VAR)
+        return _fusion_state
+    flags, setting = os.environ.get("XLA_FLAGS"), os.environ.get(FUSION_ENV_VAR)
+    new_flags, _fusion_state = fusion_emitter_flags(flags, setting)
+    if new_flags is not None:
+        os.environ["XLA_FLAGS"] = new_flags
     return _fusion_state
 
 
