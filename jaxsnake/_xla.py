@@ -30,10 +30,9 @@ included, and child processes that inherit the environment. GPUs are not affecte
 
 **Fusion emitters.** XLA:CPU generates the code of each fusion by one of two emitters: the
 newer MLIR "fusion emitters" (XLA's default) or the older elemental emitter. The older one
-compiles jaxsnake's programs in less time: a first `simulate` call measured 16–43%
-shorter, a first gradient 6–15%, the cold test suite 25%, the batch's first call 0–6%
-(README, "Compile time"), and the batch's throughput was the same (its loops are loop
-kernels, above, either way). So
+compiles jaxsnake's programs in less time: the first `simulate` call, the cold test suite
+and the batch's first call measured 10–40% shorter (README, "Compile time"), and the
+batch's throughput was the same (its loops are loop kernels, above, either way). So
 `import jaxsnake` also adds
 
     --xla_cpu_use_fusion_emitters=false
@@ -62,9 +61,6 @@ FUSION_ENV_VAR = "JAXSNAKE_FUSION_EMITTERS"
 ON_VALUES = ("on", "1", "true", "yes")
 FUSION_OPTION = "xla_cpu_use_fusion_emitters"
 FUSION_FLAG = f"--{FUSION_OPTION}=false"
-# The jaxlib versions whose XLA was measured with the option (jax < 0.11, as pinned). XLA
-# stops at start-up on a flag it does not know, so a later jaxlib keeps its defaults.
-FUSION_OPTION_JAXLIB = ((0, 4), (0, 11))
 
 _state: str = "not set up"
 _fusion_state: str = "not set up"
@@ -160,6 +156,11 @@ def choose_fusion_emitters_from_env() -> str:
     return _fusion_state
 
 
+# The jaxlib versions whose XLA was measured with the option (jax < 0.11, as pinned). XLA
+# stops at start-up on a flag it does not know, so a later jaxlib keeps its defaults.
+FUSION_OPTION_JAXLIB = ((0, 4), (0, 11))
+
+
 def _jaxlib_knows_the_emitter_option(version: str | None = None) -> bool:
     """Whether this jaxlib is one whose XLA takes the emitter option (`FUSION_OPTION_JAXLIB`)."""
     if version is None:
@@ -198,8 +199,7 @@ def fusion_emitters() -> bool:
     """Whether XLA:CPU generates fusions with its newer MLIR fusion emitters (XLA's
     default) in this process. False after `import jaxsnake` (state `"off"`: the older
     emitter, which compiles faster), unless `JAXSNAKE_FUSION_EMITTERS=on`, or JAX's
-    backends had started first, or the jaxlib is not one of the measured versions, or the
-    user's `XLA_FLAGS` chose."""
+    backends had started first, or the user's `XLA_FLAGS` chose."""
     if _fusion_state == "off":
         return False
     setting = _user_fusion_setting(os.environ.get("XLA_FLAGS", ""))
