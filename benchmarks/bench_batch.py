@@ -306,7 +306,6 @@ def run(
         chunk_size=chunk_size,
         lanes=lanes if lanes is not None else js.simulation.default_lanes(jax.devices()),
         loop_kernels=js.loop_kernels(),
-        fusion_emitters=js.fusion_emitters(),
         single_lane_step_us=single_lane_us,
         solver="Dopri8, scalarize=True, linear_solver='schur', cost_hint='speed', pool of lanes",
         end_difference_from_previous=float(np.nanmax(np.abs(np.asarray(prev_first.q - traj.q)[:, -1]))),

@@ -141,10 +141,7 @@ def reverse_gradient_rows(problem) -> list[dict]:
     a = jnp.array([1.2, 0.6, 0.3])
     t = _interleaved_medians(fns, a)
     g, gs = np.asarray(fns["gradient"](a)[1]), np.asarray(fns["gradient_schur"](a)[1])
-    note = (
-        f"forward {1e3 * t['forward']:.2f} ms, LU (the default); loop kernels {js.loop_kernels()}, "
-        f"fusion emitters {js.fusion_emitters()}"
-    )
+    note = f"forward {1e3 * t['forward']:.2f} ms, LU (the default); loop kernels {js.loop_kernels()}"
     return [
         dict(figure="drive: reverse-mode gradient / forward run (default settings)",
              value=t["gradient"] / t["forward"], unit="x", reference=3.0, reference_name="target",
