@@ -16,13 +16,10 @@ it), and with it the traced programs of the solves kept beside it, so that a lat
 neither compiles nor traces them again (`jaxsnake._programs`); `JAXSNAKE_CACHE_DIR=PATH`
 switches it on at import, `JAXSNAKE_CACHE_DIR=off` never.
 
-The import also adds two options to `XLA_FLAGS` (unless JAX's backends have started):
-XLA:CPU then compiles loops such as the batch pool's into single kernels (not where
-`JAXSNAKE_LOOP_KERNELS=off`, or `XLA_FLAGS` sets XLA's backend extra options already;
-`jaxsnake.loop_kernels()` says whether it is in effect), and generates fusions with its
-older elemental emitter, which compiles faster (not where `JAXSNAKE_FUSION_EMITTERS=on`,
-or `XLA_FLAGS` names `xla_cpu_use_fusion_emitters`; `jaxsnake.fusion_emitters()`).
-Details in `jaxsnake._xla`.
+The import also adds one option to `XLA_FLAGS` (unless `JAXSNAKE_LOOP_KERNELS=off`, or
+`XLA_FLAGS` sets XLA's backend extra options already, or JAX's backends have started):
+XLA:CPU then compiles loops such as the batch pool's into single kernels
+(`jaxsnake.loop_kernels()` says whether it is in effect; details in `jaxsnake._xla`).
 """
 
 import os as _os
@@ -32,8 +29,8 @@ import jax as _jax
 if _os.environ.get("JAXSNAKE_FLOAT32", "0") != "1":
     _jax.config.update("jax_enable_x64", True)
 
-# Importing `_xla` sets XLA:CPU's loop kernels and emitters up (before any backend
-# starts; JAXSNAKE_LOOP_KERNELS=off and JAXSNAKE_FUSION_EMITTERS=on leave XLA_FLAGS alone).
+# Importing `_xla` sets XLA:CPU's loop kernels up (before any backend starts;
+# JAXSNAKE_LOOP_KERNELS=off leaves XLA_FLAGS alone).
 from . import _xla as _xla
 from ._version import __version__ as __version__
 
@@ -122,8 +119,7 @@ from . import _cache as _cache
 from ._cache import default_cache_dir as default_cache_dir
 from ._cache import enable_compilation_cache as enable_compilation_cache
 
-# --- XLA:CPU loop kernels and emitters (set at import) ---
-from ._xla import fusion_emitters as fusion_emitters
+# --- XLA:CPU loop kernels (set at import) ---
 from ._xla import loop_kernels as loop_kernels
 
 # The former module `jaxsnake.controllability` (now part of `jaxsnake.analysis`).

@@ -27,24 +27,6 @@ results can differ from the usual ones in the last bits (never beyond round-off;
 batch still equals `simulate` to 1e-12, `tests/test_batch.py`), and such a loop takes
 longer to compile. The setting reaches every program of the process, the user's own
 included, and child processes that inherit the environment. GPUs are not affected.
-
-**Fusion emitters.** XLA:CPU generates the code of each fusion by one of two emitters: the
-newer MLIR "fusion emitters" (XLA's default) or the older elemental emitter. The older one
-compiles jaxsnake's programs in less time: the first `simulate` call, the cold test suite
-and the batch's first call measured 10–40% shorter (README, "Compile time"), and the
-batch's throughput was the same (its loops are loop kernels, above, either way). So
-`import jaxsnake` also adds
-
-    --xla_cpu_use_fusion_emitters=false
-
-to `XLA_FLAGS`, under the same rule: not where `JAXSNAKE_FUSION_EMITTERS=on` (or `1`,
-`true`, `yes`) is set, not where `XLA_FLAGS` already names the option, not once a
-backend has started, and not with a jaxlib outside the measured versions (0.4–0.10: XLA
-stops at start-up on a flag it does not know). Elementwise code (transcendental functions
-above all) then differs from the default's in the last bits: a thesis run to t = 10 moved
-by 2e-11. A `simulate` and a batch in one process are compiled alike, so the batch still
-equals `simulate`.
-`fusion_emitters()` says which emitters the process uses.
 """
 
 import os
@@ -57,13 +39,7 @@ OPTION = "xla_cpu_small_while_loop_byte_threshold"
 LOOP_KERNEL_BYTES = 1_000_000_000
 FLAG = f"--xla_backend_extra_options={OPTION}={LOOP_KERNEL_BYTES}"
 
-FUSION_ENV_VAR = "JAXSNAKE_FUSION_EMITTERS"
-ON_VALUES = ("on", "1", "true", "yes")
-FUSION_OPTION = "xla_cpu_use_fusion_emitters"
-FUSION_FLAG = f"--{FUSION_OPTION}=false"
-
 _state: str = "not set up"
-_fusion_state: str = "not set up"
 
 
 def loop_kernel_flags(xla_flags: str | None, setting: str | None) -> tuple[str | None, str]:
@@ -83,25 +59,6 @@ def loop_kernel_flags(xla_flags: str | None, setting: str | None) -> tuple[str |
     if "xla_backend_extra_options" in flags:
         return None, "user"
     return (f"{flags} {FLAG}".strip(), "on")
-
-
-def fusion_emitter_flags(xla_flags: str | None, setting: str | None) -> tuple[str | None, str]:
-    """What `XLA_FLAGS` should become for the emitter choice, and why.
-
-    **Arguments:** `xla_flags` the current `XLA_FLAGS` (or `None`); `setting` the value
-    of `JAXSNAKE_FUSION_EMITTERS` (or `None`).
-
-    **Returns:** `(new_flags, state)`: `new_flags` the value to set, or `None` to leave
-    `XLA_FLAGS` as it is; `state` one of `"off"` (the option added: the older emitter),
-    `"on"` (XLA's default kept, by the environment), `"user"` (`XLA_FLAGS` already names
-    the option).
-    """
-    if setting is not None and setting.strip().lower() in ON_VALUES:
-        return None, "on"
-    flags = xla_flags or ""
-    if FUSION_OPTION in flags:
-        return None, "user"
-    return (f"{flags} {FUSION_FLAG}".strip(), "off")
 
 
 def _user_threshold(xla_flags: str) -> int | None:
@@ -136,52 +93,6 @@ def enable_loop_kernels_from_env() -> str:
     return _state
 
 
-def choose_fusion_emitters_from_env() -> str:
-    """At import: add the emitter option to `XLA_FLAGS` where it can still take effect
-    (see the module's docstring). Returns the state (`fusion_emitter_flags`), or
-    `"too late"` where a backend had started."""
-    global _fusion_state
-    from jax._src import xla_bridge
-
-    if xla_bridge.backends_are_initialized():
-        _fusion_state = "too late"
-        return _fusion_state
-    if not _jaxlib_knows_the_emitter_option():
-        _fusion_state = "untested jaxlib"
-        return _fusion_state
-    flags, setting = os.environ.get("XLA_FLAGS"), os.environ.get(FUSION_ENV_VAR)
-    new_flags, _fusion_state = fusion_emitter_flags(flags, setting)
-    if new_flags is not None:
-        os.environ["XLA_FLAGS"] = new_flags
-    return _fusion_state
-
-
-# The jaxlib versions whose XLA was measured with the option (jax < 0.11, as pinned). XLA
-# stops at start-up on a flag it does not know, so a later jaxlib keeps its defaults.
-FUSION_OPTION_JAXLIB = ((0, 4), (0, 11))
-
-
-def _jaxlib_knows_the_emitter_option(version: str | None = None) -> bool:
-    """Whether this jaxlib is one whose XLA takes the emitter option (`FUSION_OPTION_JAXLIB`)."""
-    if version is None:
-        import jaxlib
-
-        version = getattr(jaxlib, "__version__", "0")
-    match = re.match(r"(\d+)\.(\d+)", version)
-    if match is None:
-        return False
-    low, high = FUSION_OPTION_JAXLIB
-    return low <= (int(match.group(1)), int(match.group(2))) < high
-
-
-def _user_fusion_setting(xla_flags: str) -> bool | None:
-    """The value the user's `XLA_FLAGS` gives the emitter option, if any."""
-    values = re.findall(rf"--{FUSION_OPTION}(?:=(\S*))?", xla_flags)
-    if not values:
-        return None
-    return (values[-1] or "true").strip().lower() not in ("false", "0")  # the last one counts
-
-
 def loop_kernels() -> bool:
     """Whether XLA:CPU compiles loops such as the batch pool's into single kernels in
     this process: set by `import jaxsnake` (state `"on"`), or by the user's own
@@ -195,16 +106,4 @@ def loop_kernels() -> bool:
     return False
 
 
-def fusion_emitters() -> bool:
-    """Whether XLA:CPU generates fusions with its newer MLIR fusion emitters (XLA's
-    default) in this process. False after `import jaxsnake` (state `"off"`: the older
-    emitter, which compiles faster), unless `JAXSNAKE_FUSION_EMITTERS=on`, or JAX's
-    backends had started first, or the user's `XLA_FLAGS` chose."""
-    if _fusion_state == "off":
-        return False
-    setting = _user_fusion_setting(os.environ.get("XLA_FLAGS", ""))
-    return True if setting is None else setting
-
-
 enable_loop_kernels_from_env()
-choose_fusion_emitters_from_env()

@@ -1,14 +1,12 @@
-"""XLA:CPU loop kernels and emitters (`jaxsnake._xla`) and the pool written to use them.
+"""XLA:CPU loop kernels (`jaxsnake._xla`) and the pool written to use them.
 
-Oracles: the environment strings the rules must produce; NumPy's row assignment for the
+Oracles: the environment strings the rule must produce; NumPy's row assignment for the
 pool's scatter-free writes (bit for bit); and XLA's own compiled program, in which the
 pool's while loops must have become single kernels (calls marked `xla_cpu_small_call`)
 with no while loop left outside them."""
 
 import os
 import re
-import subprocess
-import sys
 
 import diffrax
 import jax
@@ -44,39 +42,6 @@ def test_the_import_set_the_loop_kernels_up_unless_switched_off():
     assert (_xla.FLAG in os.environ.get("XLA_FLAGS", "")) is (not off)
     cpu = jax.devices("cpu")
     assert _batch.default_lanes(cpu) == (1 if js.loop_kernels() else _batch.DEFAULT_LANES)
-
-
-def test_the_emitter_rule_adds_the_option_keeps_the_users_own_and_obeys_on():
-    assert _xla.fusion_emitter_flags(None, None) == (_xla.FUSION_FLAG, "off")
-    assert _xla.FUSION_FLAG == "--xla_cpu_use_fusion_emitters=false"
-    count = "--xla_force_host_platform_device_count=2"
-    assert _xla.fusion_emitter_flags(count, None) == (f"{count} {_xla.FUSION_FLAG}", "off")
-    assert _xla.fusion_emitter_flags(count, "off") == (f"{count} {_xla.FUSION_FLAG}", "off")
-    for on in ("on", "1", "True", " yes "):
-        assert _xla.fusion_emitter_flags(count, on) == (None, "on")
-    users = f"{count} --xla_cpu_use_fusion_emitters=true"
-    assert _xla.fusion_emitter_flags(users, None) == (None, "user")
-    assert _xla._user_fusion_setting(users) is True
-    assert _xla._user_fusion_setting(f"{users} --xla_cpu_use_fusion_emitters=false") is False
-    assert _xla._user_fusion_setting("--xla_cpu_use_fusion_emitters") is True
-    assert _xla._user_fusion_setting(count) is None
-    # only the jaxlib versions measured with it (XLA stops on a flag it does not know)
-    assert [_xla._jaxlib_knows_the_emitter_option(v) for v in ("0.10.2", "0.4.38", "0.11.0", "1.0", "x")] == [
-        True, True, False, False, False
-    ]  # fmt: skip
-
-
-def test_the_import_chose_the_older_emitter_unless_told_otherwise():
-    on = os.environ.get(_xla.FUSION_ENV_VAR, "").strip().lower() in _xla.ON_VALUES
-    on = on or not _xla._jaxlib_knows_the_emitter_option()
-    assert js.fusion_emitters() is on
-    assert (_xla.FUSION_FLAG in os.environ.get("XLA_FLAGS", "")) is (not on)
-    # a fresh process told to keep XLA's default: no option added, the default reported
-    code = "import os, jaxsnake as js; print(js.fusion_emitters(), 'fusion' in os.environ['XLA_FLAGS'])"
-    env = dict(os.environ, JAXSNAKE_FUSION_EMITTERS="on", XLA_FLAGS="", JAX_PLATFORMS="cpu")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["True", "False"]
 
 
 def test_scatter_free_row_writes_equal_numpy_assignment_bit_for_bit():
