@@ -27,11 +27,20 @@ results can differ from the usual ones in the last bits (never beyond round-off;
 batch still equals `simulate` to 1e-12, `tests/test_batch.py`), and such a loop takes
 longer to compile. The setting reaches every program of the process, the user's own
 included, and child processes that inherit the environment. GPUs are not affected.
+
+One option jaxsnake warns about: `--xla_cpu_use_fusion_emitters=false` (XLA:CPU's older
+elemental emitter, which compiles faster). With it, two of jaxlib's batched LAPACK calls
+(e.g. the LU of a `vmap` of linear solves, as in a `vmap` of `simulate` or
+`drive_grid_search`) can run at once on both threads of XLA:CPU's intra-op pool, each
+waiting for parts it queued on that full pool: the program never finishes (measured: the
+drive task's grid search hung in 5 of 15 fresh processes with it, none of 13 without).
+`import jaxsnake` warns once (`RuntimeWarning`) where `XLA_FLAGS` sets it.
 """
 
 import os
 import re
 import shlex
+import warnings
 
 ENV_VAR = "JAXSNAKE_LOOP_KERNELS"
 OFF_VALUES = ("off", "0", "false", "no")
@@ -61,13 +70,16 @@ def loop_kernel_flags(xla_flags: str | None, setting: str | None) -> tuple[str |
     return (f"{flags} {FLAG}".strip(), "on")
 
 
+def _tokens(xla_flags: str) -> list[str]:
+    try:
+        return shlex.split(xla_flags)
+    except ValueError:  # unbalanced quotes: XLA splits on whitespace
+        return xla_flags.split()
+
+
 def _user_threshold(xla_flags: str) -> int | None:
     """The byte bound that the user's `XLA_FLAGS` sets, if any."""
-    try:
-        tokens = shlex.split(xla_flags)
-    except ValueError:  # unbalanced quotes: XLA splits on whitespace
-        tokens = xla_flags.split()
-    for token in tokens:
+    for token in _tokens(xla_flags):
         match = re.fullmatch(r"--xla_backend_extra_options=(.*)", token)
         if match:
             for entry in match.group(1).split(","):
@@ -106,4 +118,33 @@ def loop_kernels() -> bool:
     return False
 
 
+EMITTER_OPTION = "xla_cpu_use_fusion_emitters"
+EMITTER_WARNING = (
+    "XLA_FLAGS sets --xla_cpu_use_fusion_emitters=false: with XLA:CPU's older emitter a program "
+    "that runs two batched LAPACK solves at once (a vmap of simulate, drive_grid_search) can "
+    "deadlock and never finish (jaxsnake._xla; README, 'Compile time')"
+)
+
+
+def elemental_emitter(xla_flags: str | None) -> bool:
+    """Whether `xla_flags` (a value of `XLA_FLAGS`) switches XLA:CPU's fusion emitters off,
+    `--xla_cpu_use_fusion_emitters=false` (or `=0`); the last occurrence counts, as in XLA."""
+    value = None
+    for token in _tokens(xla_flags or ""):
+        match = re.fullmatch(rf"--{EMITTER_OPTION}(?:=(.*))?", token)
+        if match:
+            value = (match.group(1) or "true").strip().lower()
+    return value in ("false", "0")
+
+
+def warn_about_elemental_emitter() -> bool:
+    """At import: one `RuntimeWarning` where `XLA_FLAGS` selects the older emitter (see the
+    module). Returns whether it warned."""
+    if not elemental_emitter(os.environ.get("XLA_FLAGS")):
+        return False
+    warnings.warn(EMITTER_WARNING, RuntimeWarning, stacklevel=2)
+    return True
+
+
 enable_loop_kernels_from_env()
+warn_about_elemental_emitter()

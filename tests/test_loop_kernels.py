@@ -145,3 +145,26 @@ def test_the_thesis_pool_with_its_singularity_event_is_single_kernels(monkeypatc
     for i in range(2):
         single = js.simulate(params, q0s[i], qdot0s[i], **kw)
         np.testing.assert_allclose(np.asarray(traj.q[i]), np.asarray(single.q), rtol=0, atol=1e-12)
+
+
+def test_the_import_warns_where_xla_flags_select_the_older_emitter():
+    """Oracles: the flag strings as XLA reads them (`=false` or `=0` switches the fusion
+    emitters off, a bare flag or `=true` on, the last occurrence counts), and a fresh
+    `import jaxsnake` under such `XLA_FLAGS`, whose stderr must carry the warning once (the
+    older emitter can deadlock XLA:CPU's pool on batched LAPACK calls, `jaxsnake._xla`)."""
+    import subprocess
+    import sys
+
+    off = "--xla_cpu_use_fusion_emitters=false"
+    assert _xla.elemental_emitter(off)
+    assert _xla.elemental_emitter("--xla_force_host_platform_device_count=2 --xla_cpu_use_fusion_emitters=0")
+    assert _xla.elemental_emitter(f"--xla_cpu_use_fusion_emitters {off}")
+    for on in (None, "", "--xla_cpu_use_fusion_emitters", "--xla_cpu_use_fusion_emitters=true"):
+        assert not _xla.elemental_emitter(on)
+    assert not _xla.elemental_emitter(f"{off} --xla_cpu_use_fusion_emitters=true")
+    env = dict(os.environ, XLA_FLAGS=off, JAX_PLATFORMS="cpu")
+    proc = subprocess.run(
+        [sys.executable, "-c", "import jaxsnake"], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("RuntimeWarning: " + _xla.EMITTER_WARNING) == 1, proc.stderr
