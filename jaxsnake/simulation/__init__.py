@@ -14,6 +14,7 @@ What lives where (one concept a file):
 - `_trajectory.py`: the `Trajectory` result and its assembly from the saved states;
 - `_scalarize.py`: `scalarize`, a right-hand side as the scalar program of its entries
   (fewer, fused XLA kernels per step);
+- `_controllers.py`: `PredictiveController`, the default step-size control;
 - `_solvers.py`: `UnrolledRungeKutta` and the first step of an adaptive integration;
 - `_hamilton_jacobi.py`: `integrate_guler`, the total differential equations of Güler's
   Hamilton–Jacobi method (singular Lagrangians, thesis §1.9) along t.
@@ -23,6 +24,8 @@ Knows mechanics, systems and inputs; nothing of optimisation or plotting.
 
 from ._batch import default_lanes as default_lanes
 from ._batch import simulate_batch as simulate_batch
+from ._controllers import PredictiveController as PredictiveController
+from ._controllers import PredictiveState as PredictiveState
 from ._dynamics import FORMULATIONS as FORMULATIONS
 from ._dynamics import MODELS as MODELS
 from ._dynamics import Dynamics as Dynamics

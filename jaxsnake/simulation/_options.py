@@ -11,6 +11,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..mechanics import as_float, check_linear_solver, is_concrete
+from ._controllers import PredictiveController
 
 MODELS = ("extended", "nonholonomic")
 FORMULATIONS = ("lagrangian", "hamiltonian")
@@ -71,8 +72,11 @@ class SimulationOptions(eqx.Module):
     - `formulation`: `"lagrangian"` (state (q, q̇), (2.10)) or `"hamiltonian"` (state
       (q, p), (2.29); extended model only).
     - `solver`, `stepsize_controller`, `adjoint`, `dt0`, `max_steps`, `progress_meter`:
-      passed to `diffrax.diffeqsolve`; defaults Tsit5 and a PID controller at
-      `rtol` = `atol` = 1e-10, and for `dt0` the controller's initial-step selection.
+      passed to `diffrax.diffeqsolve`; defaults Tsit5 and `PredictiveController`
+      (Gustafsson's predictive control: where the step must shrink step after step, as
+      near a singular configuration, it rejects few steps, which diffrax's
+      `PIDController` does every other step) at `rtol` = `atol` = 1e-10, and for `dt0`
+      the controller's initial-step selection.
     - `stop_at_singularity`: stop, by a diffrax event located by bisection, where the
       constraints lose rank or the system matrix (2.27) becomes singular.
     - `stabilization`: Baumgarte α ≥ 0 [1/s] of the nonholonomic model.
@@ -166,9 +170,7 @@ class SimulationOptions(eqx.Module):
         self.stabilization = as_float(stabilization)
         self.solver = diffrax.Tsit5() if solver is None else solver
         self.stepsize_controller = (
-            diffrax.PIDController(rtol=rtol, atol=atol)
-            if stepsize_controller is None
-            else stepsize_controller
+            PredictiveController(rtol=rtol, atol=atol) if stepsize_controller is None else stepsize_controller
         )
         self.adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
         self.progress_meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter

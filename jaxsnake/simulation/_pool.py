@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
+from ._controllers import PredictiveController
 from ._events import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_OTHERWISE, ENDED_SUCCESSFULLY
 from ._solvers import UnrolledRungeKutta, initial_step
 
@@ -401,9 +402,10 @@ def padded_size(size: int, multiple: int, solver, controller) -> int:
     """The state size the pool integrates for `size` entries: the next multiple of
     `multiple` where padding cannot change a step (an explicit Runge–Kutta solver, whose
     stages are entrywise, and a controller whose only use of the state's size is its
-    `norm`: `PIDController`, or `ConstantStepSize`, which has none), else `size`."""
+    `norm`: `PredictiveController`, `PIDController`, or `ConstantStepSize`, which has none),
+    else `size`."""
     explicit = isinstance(solver, (diffrax.AbstractERK, UnrolledRungeKutta))
-    sized = isinstance(controller, (diffrax.PIDController, diffrax.ConstantStepSize))
+    sized = isinstance(controller, (PredictiveController, diffrax.PIDController, diffrax.ConstantStepSize))
     if multiple <= 1 or not (explicit and sized):
         return size
     return -(-size // multiple) * multiple
@@ -424,7 +426,7 @@ def _padded(vector_field, condition, controller, size: int, width: int):
         def padded_condition(t, y, args):
             return condition(t, y[:size], args)
 
-    if isinstance(controller, diffrax.PIDController):
+    if isinstance(controller, (PredictiveController, diffrax.PIDController)):
         controller = eqx.tree_at(lambda c: c.norm, controller, _LeadingNorm(controller.norm, size))
     return padded_field, padded_condition, controller
 
