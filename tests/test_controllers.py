@@ -38,7 +38,7 @@ Y0, Y1 = np.array([1.0, -2.0, 0.5]), np.array([1.1, -2.2, 0.4])
     [
         ((0.3, 0.1, 0.2), (0.0, 1.0, False), "first accepted step: the standard factor"),
         ((0.3, 0.1, 0.2), (0.2, 0.5, False), "an earlier accepted step, longer: the trend shrinks it"),
-        ((0.03, 0.01, 0.02), (0.05, 0.5, False), "an earlier step, shorter: the standard factor is the smaller"),
+        ((0.03, 0.01, 0.02), (0.05, 0.5, False), "an earlier, shorter step: the standard factor wins"),
         ((0.3, 0.1, 0.2), (0.2, 0.5, True), "after a rejection: no growth"),
         ((4.0, 2.0, 3.0), (0.2, 0.5, False), "a rejected step"),
         ((400.0, 200.0, 300.0), (0.2, 0.5, False), "a rejected step, by far: the least factor"),
@@ -75,7 +75,8 @@ def test_the_next_step_follows_gustafssons_formula(errors, earlier, why):
 
 def test_a_nan_step_is_rejected_with_the_least_factor():
     controller = js.PredictiveController(rtol=RTOL, atol=ATOL)
-    keep, t0, t1, _ = _adapt(controller, 0.1, Y0, np.full(3, np.nan), np.full(3, np.nan), _state(0.2, 0.5, False))
+    nan = np.full(3, np.nan)
+    keep, t0, t1, _ = _adapt(controller, 0.1, Y0, nan, nan, _state(0.2, 0.5, False))
     assert not keep
     np.testing.assert_allclose([t0, t1], [0.5, 0.5 + 0.1 * 0.2], rtol=1e-14)
 
@@ -97,7 +98,7 @@ def pole_runs():
             js.PredictiveController(rtol=RTOL, atol=ATOL),
         ):
             sol = diffrax.diffeqsolve(
-                term, solver, 0.0, POLE_END, None, jnp.ones(1), stepsize_controller=controller, max_steps=10_000
+                term, solver, 0.0, POLE_END, None, jnp.ones(1), stepsize_controller=controller, max_steps=9999
             )
             steps, rejected = int(sol.stats["num_steps"]), int(sol.stats["num_rejected_steps"])
             row.append((steps, rejected, abs(float(sol.ys[-1, 0]) - exact) / exact))
