@@ -116,7 +116,7 @@ def reproduce_thesis(
     - `params`: `SnakeboardParams`; default `SnakeboardParams.thesis()` (2.25).
     - `t1`: final time [s]; outputs at `num_points` equally spaced times in [0, t1]
       (default 501: t = 0, 0.02, …, 10).
-    - `rtol`, `atol`: tolerances of the PID step-size controller (Tsit5).
+    - `rtol`, `atol`: tolerances of the step-size controller (`PredictiveController`, Tsit5).
     - keyword values: the conserved momenta `c1, c2, c4, c6, c7` (default 1, (2.25)) and the
       initial values `theta, phi, thetadot, phidot, x, y, psi, lambda1, lambda2`
       [m, rad, rad/s, kg·m] (defaults `DEFAULT_INITIAL`).
