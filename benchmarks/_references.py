@@ -226,7 +226,45 @@ def run_loops(sets: list[np.ndarray], ts: np.ndarray) -> dict:
     return out
 
 
+READY, SECONDS = "REFERENCES READY", "REFERENCE SECONDS"
+
+
+def serve(sets: list[np.ndarray], ts: np.ndarray, requests, replies) -> dict:
+    """The loops of `run_loops`, each timed when asked: for every line `time NAME K` read
+    from `requests`, one run of loop NAME on set K, its seconds written to `replies`
+    (`REFERENCE SECONDS s`), until a line `end`. The caller times its own side between
+    the requests, so that both sides are measured in the same minutes (this machine's
+    speed swings by 2x within minutes). Returns what `run_loops` returns, each loop's
+    seconds the least of its runs."""
+    import numba
+
+    loops, _, cost = build()
+    for loop in loops.values():
+        loop(sets[0][:2], ts, np.zeros((2, 1), np.int64))  # compile
+    out = {"threads": np.array(numba.get_num_threads())}
+    print(READY, file=replies, flush=True)
+    for line in requests:
+        words = line.split()
+        if not words or words[0] == "end":
+            break
+        name, k = words[1], int(words[2])
+        counts = np.zeros((sets[k].shape[0], 1), np.int64)
+        start = time.perf_counter()
+        ys, ok = loops[name](sets[k], ts, counts)
+        seconds = time.perf_counter() - start
+        print(f"{SECONDS} {seconds!r}", file=replies, flush=True)
+        key = f"{name}_{k}_seconds"
+        out[key] = np.array(min(seconds, float(out.get(key, np.inf))))
+        out[f"{name}_{k}_ys"], out[f"{name}_{k}_ok"], out[f"{name}_{k}_evals"] = ys, ok, counts[:, 0]
+    states = np.concatenate([s[:32] for s in sets])
+    for name in loops:
+        out[f"{name}_cost"] = np.array(cost(name, states))
+    return out
+
+
 def main(argv=None) -> int:
+    """`_references.py IN.npz OUT.npz [--serve]`: `run_loops`, or with `--serve` the loops
+    timed on request (`serve`, requests on stdin, replies on stdout)."""
     argv = sys.argv[1:] if argv is None else argv
     why = missing()
     if why:
@@ -234,7 +272,9 @@ def main(argv=None) -> int:
         return 3
     data = np.load(argv[0])
     sets = [np.ascontiguousarray(data[f"y0_{k}"], np.float64) for k in range(int(data["num_sets"]))]
-    np.savez(argv[1], **run_loops(sets, np.asarray(data["ts"], np.float64)))
+    ts = np.asarray(data["ts"], np.float64)
+    out = serve(sets, ts, sys.stdin, sys.stdout) if "--serve" in argv[2:] else run_loops(sets, ts)
+    np.savez(argv[1], **out)
     return 0
 
 

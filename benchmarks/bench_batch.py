@@ -18,8 +18,10 @@ with `numpy_rhs` under `@njit` and with a closed-form Schur right-hand side, on 
 conditions and on a second set with |φ(0)| ∈ [0.15, 0.4]; the limit row is the hand-coded
 loop's evaluations × one hand-coded evaluation's measured cost / the threads.
 
-Each throughput is the least time of three calls after the compile, on both sides (the
-CyRK loops' too): on this shared machine one call can take twice as long as the next.
+Each throughput is the least time of three calls after the compile, on both sides: on
+this shared machine one call can take twice as long as the next. The CyRK rows go further
+(`interleaved_references`): in each of four rounds, the batch on a set, then each CyRK loop
+on it, so that both sides are timed in the same minutes; each side's least counts.
 
 Run: `python benchmarks/bench_batch.py` (prints a table; `--json` prints the rows as
 one JSON line for `jaxsnake bench`). It makes one host device per CPU core
@@ -47,7 +49,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from _harness import best_of, report, timed  # noqa: E402
-from _references import missing, numpy_rhs  # noqa: E402
+from _references import READY, SECONDS, missing, numpy_rhs  # noqa: E402
 
 import jaxsnake as js  # noqa: E402
 
@@ -126,6 +128,57 @@ REFERENCES = (
     ("user", "CyRK loop, user rhs", "CyRK DOP853 prange, njit numpy_rhs (np.linalg.solve)"),
     ("hand", "CyRK loop, hand rhs", "CyRK DOP853 prange, closed-form Schur rhs"),
 )
+ROUNDS = 4  # of the interleaved comparison with the CyRK loops
+PAUSE = 0.2  # s between the sides: idle worker threads (numba's, XLA's) spin a while
+
+
+def interleaved_references(sets, ts, ours, rounds: int = ROUNDS) -> tuple[dict | str, list[float] | None]:
+    """The CyRK loops of `_references.py` (in a process of their own, `--serve`) and our
+    side, `ours[k]()` on set k, timed in turn: in each round, for each set, ours, then
+    each loop. Returns the references (their seconds the least over the rounds) and our
+    least seconds per set, or why the references could not run. This machine's speed
+    swings by 2x within minutes, so the two sides are timed in the same minutes."""
+    why = missing()
+    if why:
+        return why, None
+    here = os.path.dirname(os.path.abspath(__file__))
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
+        np.savez(src, ts=np.asarray(ts), num_sets=len(sets), **{f"y0_{k}": y for k, y in enumerate(sets)})
+        proc = subprocess.Popen(
+            [sys.executable, os.path.join(here, "_references.py"), src, dst, "--serve"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+
+        def reply(prefix):
+            for line in proc.stdout:
+                if line.startswith(prefix):
+                    return line[len(prefix) :].strip()
+            raise RuntimeError("the reference process ended")
+
+        best = [float("inf")] * len(sets)
+        try:
+            reply(READY)
+            for _ in range(rounds):
+                for k in range(len(sets)):
+                    best[k] = min(best[k], timed(ours[k])[1])
+                    for name, _, _ in REFERENCES:
+                        time.sleep(PAUSE)
+                        proc.stdin.write(f"time {name} {k}\n")
+                        proc.stdin.flush()
+                        reply(SECONDS)
+                    time.sleep(PAUSE)
+            proc.stdin.write("end\n")
+            proc.stdin.close()
+            proc.wait()
+        except (RuntimeError, OSError):
+            proc.kill()
+            proc.wait()
+        if proc.returncode != 0:
+            last = (proc.stderr.read().strip().splitlines() or ["?"])[-1]
+            return f"the CyRK references failed: {last}", None
+        with np.load(dst) as out:
+            return {k: out[k] for k in out.files}, best
 
 
 def status_counts(traj) -> dict:
@@ -196,7 +249,7 @@ def run(
 
     # The compiled CPU references: CyRK's DOP853 in a numba.prange, in their own process
     sets = [np.concatenate([q0, qdot0], axis=1), np.concatenate([q0_b, qdot0_b], axis=1)]
-    refs = cyrk_references(sets, ts)
+    refs, t_side = interleaved_references(sets, ts, [batch, lambda: batch(q0=q0_b, qdot0=qdot0_b)])
     ref_rows, ref_info = [], {}
     if isinstance(refs, str):
         print(refs, file=sys.stderr)
@@ -207,9 +260,9 @@ def run(
             threads=threads,
             rhs_cost_us=dict(user=1e6 * float(refs["user_cost"]), hand=1e6 * cost),
         )
-        for k, (label, tr, tb) in enumerate(
-            [("bench ICs", traj, t_batch), ("phi away from 0", traj_b, t_batch_b)]
-        ):
+        # against the batch timed between the reference loops (`interleaved_references`)
+        sides = [("bench ICs", traj, t_side[0]), ("phi away from 0", traj_b, t_side[1])]
+        for k, (label, tr, tb) in enumerate(sides):
             thr_k = n / tb
             for name, what, how in REFERENCES:
                 sec = float(refs[f"{name}_{k}_seconds"])
