@@ -88,9 +88,10 @@ def main(argv=None) -> int:
     ratio, forward_s = bench_optimize.gradient_cost(bench_optimize.drive_task(problem))
     row("gradient / forward (drive task)", ratio, "x", f"(forward {1e3 * forward_s:.3g} ms)")
 
-    print(f"\n| figure | value | unit | |\n|---|---|---|---|  ({time.perf_counter() - start:.0f} s in all)")
+    print("\n| figure | value | unit | |\n|---|---|---|---|")
     for figure, value, unit, note in rows:
         print(f"| {figure} | {value:.4g} | {unit} | {note} |")
+    print(f"\n{time.perf_counter() - start:.0f} s in all")  # after the table, which it broke
     return 0
 
 
