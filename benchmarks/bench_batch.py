@@ -145,9 +145,11 @@ def interleaved_references(sets, ts, ours, rounds: int = ROUNDS) -> tuple[dict |
     with tempfile.TemporaryDirectory() as tmp:
         src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
         np.savez(src, ts=np.asarray(ts), num_sets=len(sets), **{f"y0_{k}": y for k, y in enumerate(sets)})
+        # stderr to a file: a pipe left unread could fill and stall the process
+        err = open(os.path.join(tmp, "err.txt"), "w+")
         proc = subprocess.Popen(
             [sys.executable, os.path.join(here, "_references.py"), src, dst, "--serve"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True,
         )  # fmt: skip
 
         def reply(prefix):
@@ -174,8 +176,10 @@ def interleaved_references(sets, ts, ours, rounds: int = ROUNDS) -> tuple[dict |
         except (RuntimeError, OSError):
             proc.kill()
             proc.wait()
+        err.seek(0)
+        last = (err.read().strip().splitlines() or ["?"])[-1]
+        err.close()
         if proc.returncode != 0:
-            last = (proc.stderr.read().strip().splitlines() or ["?"])[-1]
             return f"the CyRK references failed: {last}", None
         with np.load(dst) as out:
             return {k: out[k] for k in out.files}, best

@@ -1,13 +1,14 @@
 """`PredictiveController`: Gustafsson's predictive step-size control for explicit
 Runge–Kutta methods, a diffrax step-size controller.
 
-Why: on the snakeboard the largest stable step shrinks by about a quarter a step as a
+Why: on the snakeboard the largest usable step shrinks by about a quarter a step as a
 board nears a singular configuration (a pole of the right-hand side close to the real
-axis), and the error grows far faster than hᵏ when a step exceeds it (0.28 s: 0.32, 0.29
-s: 5.2). A controller that reads the last error only (diffrax's `PIDController`, or
-DOP853's) then alternates a rejected step and an accepted one: in the batch benchmark a
-quarter of all steps were rejected. The predictive controller also extrapolates the
-trend of the accepted steps, so it follows the shrinking step without the rejections.
+axis), and the error grows far faster than hᵏ when a step exceeds it (a step of 0.273 s:
+scaled error 0.32; 0.284 s: 5.2). A controller that reads the last error only (diffrax's
+`PIDController`, or DOP853's) then alternates a rejected step and an accepted one: in
+the batch benchmark a quarter of all steps were rejected. The predictive controller also
+extrapolates the trend of the accepted steps, so it follows the shrinking step without
+the rejections.
 """
 
 import numbers
