@@ -17,6 +17,7 @@ measured cost of one evaluation of each right-hand side.
 """
 
 import inspect
+import io
 import sys
 import time
 
@@ -25,6 +26,7 @@ import numpy as np
 M_, R_, J0_, J1_ = 3.0, 0.5, 1.0, 1.0  # (2.25)
 T1, TOL = 10.0, 1e-8
 REPEATS = 3  # timed runs of each loop; the least counts
+RIGHT_HAND_SIDES = ("user", "hand")  # `numpy_rhs`, `schur_rhs`
 MAX_STEPS = 16384  # as bench_batch's (diffrax's max_steps): a loop stops there too
 MISSING = "numba and CyRK are not installed: the CyRK reference rows are skipped (pip install '.[bench]')"
 
@@ -137,7 +139,7 @@ def build():
     import numba
     from CyRK import nbsolve_ivp
 
-    rhs = {"user": numba.njit(numpy_rhs), "hand": numba.njit(schur_rhs)}
+    rhs = dict(zip(RIGHT_HAND_SIDES, (numba.njit(numpy_rhs), numba.njit(schur_rhs)), strict=True))
     # CyRK >= 0.13 prints a deprecation notice in every call unless warnings=False; older
     # releases (the manylinux2014 wheels, up to 0.12) have no such argument.
     quiet = "warnings" in inspect.signature(getattr(nbsolve_ivp, "py_func", nbsolve_ivp)).parameters
@@ -204,26 +206,12 @@ def build():
 
 
 def run_loops(sets: list[np.ndarray], ts: np.ndarray) -> dict:
-    """Both loops on each set of initial states (k = 0, 1, …), timed after a compile on
-    two conditions, and the cost of one evaluation of each right-hand side."""
-    import numba
-
-    loops, _, cost = build()
-    out = {"threads": np.array(numba.get_num_threads())}
-    for name, loop in loops.items():
-        loop(sets[0][:2], ts, np.zeros((2, 1), np.int64))  # compile
-        for k, y0s in enumerate(sets):
-            seconds = []
-            for _ in range(REPEATS):  # the least of three, as the batch's figures
-                counts = np.zeros((y0s.shape[0], 1), np.int64)
-                start = time.perf_counter()
-                ys, ok = loop(y0s, ts, counts)
-                seconds.append(time.perf_counter() - start)
-            out[f"{name}_{k}_seconds"] = np.array(min(seconds))
-            out[f"{name}_{k}_ys"], out[f"{name}_{k}_ok"], out[f"{name}_{k}_evals"] = ys, ok, counts[:, 0]
-        states = np.concatenate([s[:32] for s in sets])
-        out[f"{name}_cost"] = np.array(cost(name, states))
-    return out
+    """Both loops on each set of initial states (k = 0, 1, …), timed `REPEATS` times
+    after a compile on two conditions (the least counts), and the cost of one evaluation
+    of each right-hand side: `serve` with those requests."""
+    sets_k = range(len(sets))
+    requests = [f"time {name} {k}" for name in RIGHT_HAND_SIDES for k in sets_k for _ in range(REPEATS)]
+    return serve(sets, ts, requests, io.StringIO())
 
 
 READY, SECONDS = "REFERENCES READY", "REFERENCE SECONDS"

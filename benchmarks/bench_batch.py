@@ -105,19 +105,24 @@ def initial_conditions(n: int, seed: int = 0, away: bool = False):
     return params, np.asarray(q0), np.asarray(qdot0)
 
 
+def _reference_command(tmp: str, sets, ts) -> tuple[list[str], str]:
+    """The command that runs `_references.py` on `sets` and `ts` (written to `tmp`), and
+    the file it writes its results to."""
+    src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
+    np.savez(src, ts=np.asarray(ts), num_sets=len(sets), **{f"y0_{k}": y for k, y in enumerate(sets)})
+    here = os.path.dirname(os.path.abspath(__file__))
+    return [sys.executable, os.path.join(here, "_references.py"), src, dst], dst
+
+
 def cyrk_references(sets, ts) -> dict | str:
     """The CyRK loops of `_references.py` on each set of initial states (rows of (q, q̇)),
     in a process of their own, or why they could not run."""
     why = missing()
     if why:
         return why
-    here = os.path.dirname(os.path.abspath(__file__))
     with tempfile.TemporaryDirectory() as tmp:
-        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
-        np.savez(src, ts=np.asarray(ts), num_sets=len(sets), **{f"y0_{k}": y for k, y in enumerate(sets)})
-        proc = subprocess.run(
-            [sys.executable, os.path.join(here, "_references.py"), src, dst], capture_output=True, text=True
-        )
+        command, dst = _reference_command(tmp, sets, ts)
+        proc = subprocess.run(command, capture_output=True, text=True)
         if proc.returncode != 0:
             return f"the CyRK references failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}"
         with np.load(dst) as out:
@@ -141,16 +146,13 @@ def interleaved_references(sets, ts, ours, rounds: int = ROUNDS) -> tuple[dict |
     why = missing()
     if why:
         return why, None
-    here = os.path.dirname(os.path.abspath(__file__))
     with tempfile.TemporaryDirectory() as tmp:
-        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
-        np.savez(src, ts=np.asarray(ts), num_sets=len(sets), **{f"y0_{k}": y for k, y in enumerate(sets)})
+        command, dst = _reference_command(tmp, sets, ts)
         # stderr to a file: a pipe left unread could fill and stall the process
         err = open(os.path.join(tmp, "err.txt"), "w+")
         proc = subprocess.Popen(
-            [sys.executable, os.path.join(here, "_references.py"), src, dst, "--serve"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True,
-        )  # fmt: skip
+            [*command, "--serve"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True
+        )
 
         def reply(prefix):
             for line in proc.stdout:

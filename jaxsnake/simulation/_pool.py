@@ -388,6 +388,10 @@ class _Pool:
         return jax.lax.cond(jnp.any(ended), self.refill, lambda s, _: s, state, ended)
 
 
+_NORMED = (PredictiveController, diffrax.PIDController)
+"""The controllers whose only use of the state's size is their `norm`."""
+
+
 class _LeadingNorm(eqx.Module):
     """A step-size controller's norm of the leading `size` entries (the rest is padding)."""
 
@@ -405,7 +409,7 @@ def padded_size(size: int, multiple: int, solver, controller) -> int:
     `norm`: `PredictiveController`, `PIDController`, or `ConstantStepSize`, which has none),
     else `size`."""
     explicit = isinstance(solver, (diffrax.AbstractERK, UnrolledRungeKutta))
-    sized = isinstance(controller, (PredictiveController, diffrax.PIDController, diffrax.ConstantStepSize))
+    sized = isinstance(controller, (*_NORMED, diffrax.ConstantStepSize))
     if multiple <= 1 or not (explicit and sized):
         return size
     return -(-size // multiple) * multiple
@@ -426,7 +430,7 @@ def _padded(vector_field, condition, controller, size: int, width: int):
         def padded_condition(t, y, args):
             return condition(t, y[:size], args)
 
-    if isinstance(controller, (PredictiveController, diffrax.PIDController)):
+    if isinstance(controller, _NORMED):
         controller = eqx.tree_at(lambda c: c.norm, controller, _LeadingNorm(controller.norm, size))
     return padded_field, padded_condition, controller
 
