@@ -91,18 +91,51 @@ def test_structural_zeros_fold_at_trace_time():
 
 def test_each_sine_and_cosine_is_computed_once_in_the_compiled_program():
     """Oracle: the closed form (2.25), whose right-hand side needs the sines and cosines of
-    three angles, θ + φ, θ − φ and φ. XLA's fusion copies an elementwise producer into each
-    fusion that reads it (the array program compiles to 8 sines and 7 cosines); the scalar
-    program's compiled right-hand side holds exactly 3 of each, and its values still equal
-    the array program's (1e-13)."""
+    three angles, θ + φ, θ − φ and φ, hence by the addition theorems those of two, θ and φ.
+    XLA's fusion copies an elementwise producer into each fusion that reads it (the array
+    program compiles to 8 sines and 7 cosines); the scalar program's compiled right-hand
+    side holds exactly 2 of each, and its values still equal the array program's (1e-13)."""
     system = as_system(js.SnakeboardParams.thesis())
     args = (system, None, jnp.asarray(1.0))
     y = jnp.asarray(np.random.default_rng(4).uniform(-0.5, 0.5, 14))
     scalar = jax.jit(lambda y: Dynamics("extended", "lagrangian", "schur", scalarize=True)(0.3, y, args))
     text = scalar.lower(y).compile().as_text()
-    assert (text.count(" sine("), text.count(" cosine(")) == (3, 3)
+    assert (text.count(" sine("), text.count(" cosine(")) == (2, 2)
     want = Dynamics("extended", "lagrangian", "schur")(0.3, y, args)
     np.testing.assert_allclose(np.asarray(scalar(y)), np.asarray(want), rtol=1e-13, atol=1e-13)
+
+
+def _trigonometry(f, x):
+    """(sines, cosines) in f's compiled scalar program, and its value at x."""
+    g = jax.jit(js.scalarize(f))
+    text = g.lower(x).compile().as_text()
+    return (text.count(" sine("), text.count(" cosine(")), g(x)
+
+
+def test_sums_of_angles_are_expanded_only_where_that_leaves_fewer_angles():
+    """Oracles: NumPy's sin and cos of the same sums (1e-15), and the count of angles the
+    addition theorems leave, worked out by hand: sin(a + b) alone keeps its one angle (the
+    theorems would need two); with cos(a − b) and sin b beside it, 3 angles become 2 (a, b);
+    a sum of three, sin(a + b + c) with sin a, sin b, sin c, becomes the 3 of a, b, c (not
+    4); sin(a + b) beside sin(a + c) and sin b, 3 angles, stays at 3 whichever is expanded."""
+    x = jnp.array([0.3, -1.1, 2.4])
+    a, b, c = np.asarray(x)
+    cases = [
+        (lambda x: jnp.sin(x[0] + x[1]), np.sin(a + b), (1, 0)),
+        (lambda x: jnp.sin(x[0] + x[1]) * jnp.cos(x[0] - x[1]) + jnp.sin(x[1]),
+         np.sin(a + b) * np.cos(a - b) + np.sin(b), (2, 2)),
+        (lambda x: jnp.sin(x[0] + x[1] + x[2]) + jnp.sin(x[0]) + jnp.sin(x[1]) + jnp.sin(x[2]),
+         np.sin(a + b + c) + np.sin(a) + np.sin(b) + np.sin(c), (3, 3)),
+        (lambda x: jnp.sin(x[0] + x[1]) + jnp.sin(x[0] + x[2]) + jnp.sin(x[1]),
+         np.sin(a + b) + np.sin(a + c) + np.sin(b), (3, 0)),
+    ]  # fmt: skip
+    for f, want, counts in cases:
+        got_counts, got = _trigonometry(f, x)
+        assert got_counts[0] == counts[0] and got_counts[1] in (0, counts[1])
+        np.testing.assert_allclose(float(got), want, rtol=1e-15, atol=1e-15)
+    # the derivative through the identities: d/da sin(a + b) cos(a - b) = cos(2a)
+    grad = jax.grad(js.scalarize(lambda x: jnp.sin(x[0] + x[1]) * jnp.cos(x[0] - x[1]) + jnp.sin(x[1])))(x)
+    np.testing.assert_allclose(float(grad[0]), np.cos(2 * a), rtol=1e-14)
 
 
 def test_control_flow_and_run_time_indices_are_refused():
@@ -157,8 +190,10 @@ def test_simulate_and_the_batch_with_scalarize_equal_the_array_runs():
     equals `simulate` with it element by element to 1e-12 at the output times. Four
     thesis boards on two lanes, one of them stopping at its step budget: its stop time
     is a sum of adaptive steps, whose sizes carry the round-off of the error estimate
-    times 1/tol (the pool's loop kernel rounds sin and cos differently from `simulate`'s
-    kernels), so its final values agree to 1e-9."""
+    times 1/tol = 1e8 (the pool's loop kernel rounds sin and cos differently from
+    `simulate`'s kernels): with the addition theorems of `scalarize` its stop times differ
+    by 7e-10 (2026-12-21; 1e-9 on the final values held before them), so its final values
+    agree to 1e-8."""
     params = js.SnakeboardParams.thesis()
     states = jax.vmap(lambda a, b: js.initial_state_from_momenta(params, phi=a, phidot=b)[:2])
     q0, qdot0 = states(jnp.array([0.2, -0.3, 0.08, 0.35]), jnp.array([0.0, 0.15, 0.3, -0.2]))
@@ -175,7 +210,7 @@ def test_simulate_and_the_batch_with_scalarize_equal_the_array_runs():
         element = jax.tree_util.tree_leaves_with_path(jax.tree.map(lambda x: x[i], batch))
         for (path, b), s in zip(element, jax.tree.leaves(single), strict=True):
             final = at_budget and jax.tree_util.keystr(path) in FINAL
-            tol = 1e-9 if final else 1e-12
+            tol = 1e-8 if final else 1e-12
             np.testing.assert_allclose(np.asarray(b), np.asarray(s), rtol=0, atol=tol, equal_nan=True)
     assert statuses == [0, 0, 3, 0]
 

@@ -173,26 +173,107 @@ def _sincos_jvp(primals, tangents):
     return (sin, cos), (cos * dx, -sin * dx)
 
 
-# The sines and cosines of one `scalarize` evaluation, by the id of their traced argument
-# (the argument is kept with them, so its id is not reused while the evaluation runs).
-_TRIGONOMETRY: contextvars.ContextVar[dict | None] = contextvars.ContextVar("trigonometry", default=None)
+class _Trigonometry:
+    """The sines and cosines of one `scalarize` evaluation.
+
+    Each traced entry an operation makes gets a label, its operation's place in the
+    evaluation (the same in every evaluation of one jaxpr: what is folded depends on the
+    jaxpr alone). A first evaluation, thrown away, records which labels are the arguments
+    of a sine or cosine and which are sums a ± b of two labelled entries (`plan`); the
+    real one then takes sin(a ± b) = sin a cos b ± cos a sin b and cos(a ± b) = cos a cos b
+    ∓ sin a sin b where that leaves fewer angles to compute (the thesis board needs θ + φ,
+    θ − φ and φ; by the identities, θ and φ). Each angle's sine and cosine are computed
+    once (`_sincos`), cached by the id of the argument (kept with them, so the id is not
+    reused while the evaluation runs)."""
+
+    def __init__(self, expand: frozenset | None = None):
+        self.survey = expand is None  # the first evaluation: record only
+        self.count = 0
+        self.labels: dict[int, tuple] = {}  # id(entry) -> (label, entry)
+        self.entries: dict = {}  # label -> entry
+        self.sums: dict[int, tuple] = {}  # label -> (label of a, label of b, ±1)
+        self.angles: set = set()  # labels of the arguments of sin and cos
+        self.expand = expand or frozenset()  # labels of the sums to take by the identities
+        self.values: dict[int, tuple] = {}  # id(x) -> (sin x, cos x, x)
+
+    def label(self, x):
+        entry = self.labels.get(id(x))
+        return None if entry is None else entry[0]
+
+    def name(self, x, label):
+        self.labels[id(x)] = (label, x)
+        self.entries[label] = x
+
+    def sincos(self, x):
+        label = self.label(x)
+        if label is not None:
+            self.angles.add(label)
+        if self.survey:  # a stand-in of the right type: the survey's values are not used
+            return x, x
+        if id(x) not in self.values:
+            if label in self.expand:
+                a, b, sign = self.sums[label]
+                (sa, ca), (sb, cb) = self.sincos(self.entries[a]), self.sincos(self.entries[b])
+                self.values[id(x)] = (sa * cb + sign * (ca * sb), ca * cb - sign * (sa * sb), x)
+            else:
+                self.values[id(x)] = (*_sincos(x), x)
+        return self.values[id(x)][:2]
+
+    def plan(self) -> frozenset:
+        """The sums to expand: from all the sums among the angles and (recursively) among
+        their terms, each dropped unless that would add an angle; those if they leave fewer
+        angles than none, else none."""
+
+        def needed(expand):
+            out, todo = set(), list(self.angles)
+            while todo:
+                x = todo.pop()
+                if x in expand:
+                    todo.extend(self.sums[x][:2])
+                else:
+                    out.add(x)
+            return len(out)
+
+        expand, todo = set(), [x for x in self.angles if x in self.sums]
+        while todo:  # the sums among the angles, and the sums among their terms
+            x = todo.pop()
+            if x not in expand:
+                expand.add(x)
+                todo.extend(y for y in self.sums[x][:2] if y in self.sums)
+        for x in sorted(expand, key=str):
+            if needed(expand - {x}) <= needed(expand):
+                expand.discard(x)
+        return frozenset(expand) if needed(expand) < needed(set()) else frozenset()
+
+
+_TRIGONOMETRY: contextvars.ContextVar[_Trigonometry | None] = contextvars.ContextVar(
+    "trigonometry", default=None
+)
 
 
 def _scalar_op(prim, args, params, in_dtypes, out_dtype):
     """One operation on entries (Python numbers or JAX scalars) of dtypes `in_dtypes`."""
+    trig = _TRIGONOMETRY.get()
+    if trig is not None:
+        label = trig.count
+        trig.count += 1
     folded = _fold(prim, args, params, in_dtypes, out_dtype)
     if isinstance(folded, _Same):
         return _as_dtype(folded.value, out_dtype)
     if folded is not None:
         return folded
     ops = [jnp.asarray(a, dt) if _known(a) else a for a, dt in zip(args, in_dtypes, strict=True)]
-    memo = _TRIGONOMETRY.get()
-    if memo is not None and prim.name in ("sin", "cos") and not params.get("accuracy"):
-        (x,) = ops
-        if id(x) not in memo:
-            memo[id(x)] = (*_sincos(x), x)
-        return memo[id(x)][0 if prim.name == "sin" else 1]
-    return prim.bind(*ops, **params)
+    if trig is None:
+        return prim.bind(*ops, **params)
+    if prim.name in ("sin", "cos") and not params.get("accuracy"):
+        return trig.sincos(ops[0])[0 if prim.name == "sin" else 1]
+    out = prim.bind(*ops, **params)
+    trig.name(out, label)
+    if prim.name in ("add", "add_any", "sub") and jnp.issubdtype(out_dtype, jnp.floating):
+        a, b = (trig.label(x) for x in args)
+        if a is not None and b is not None:
+            trig.sums[label] = (a, b, -1 if prim.name == "sub" else 1)
+    return out
 
 
 def _entries(x) -> np.ndarray:
@@ -482,6 +563,31 @@ def _pad(x, fill, config):
     return out
 
 
+def _evaluate(closed, arrays, trig: _Trigonometry):
+    """The closed jaxpr evaluated on the entries of `arrays`, with `trig` recording."""
+    token = _TRIGONOMETRY.set(trig)
+    try:
+        inputs = [_entries(x) for x in arrays]
+        for k, entries in enumerate(inputs):
+            for idx in np.ndindex(entries.shape):
+                if not _known(entries[idx]):
+                    trig.name(entries[idx], ("input", k, idx))
+        return _eval_jaxpr(closed.jaxpr, closed.consts, inputs)
+    finally:
+        _TRIGONOMETRY.reset(token)
+
+
+def _has_trigonometry(jaxpr) -> bool:
+    """Whether `jaxpr` (or one nested in it) takes a sine or cosine."""
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name in ("sin", "cos"):
+            return True
+        for sub in jcore.jaxprs_in_params(eqn.params):
+            if _has_trigonometry(sub):
+                return True
+    return False
+
+
 def scalarize(f):
     """f rewritten as scalar operations on the entries of its arrays (see the module
     docstring): the same values to round-off, a graph that XLA fuses under `vmap`.
@@ -504,11 +610,12 @@ def scalarize(f):
             return f(*eqx.combine(jax.tree.unflatten(tree, xs), static))
 
         closed, out_shape = jax.make_jaxpr(on_arrays, return_shape=True)(*flat)
-        token = _TRIGONOMETRY.set({})
-        try:
-            outs = _eval_jaxpr(closed.jaxpr, closed.consts, [_entries(x) for x in flat])
-        finally:
-            _TRIGONOMETRY.reset(token)
+        expand = frozenset()
+        if _has_trigonometry(closed.jaxpr):
+            survey = _Trigonometry()
+            jax.make_jaxpr(lambda *xs: _evaluate(closed, xs, survey) and None)(*flat)
+            expand = survey.plan()
+        outs = _evaluate(closed, flat, _Trigonometry(expand))
         leaves = [_array(o, v.aval) for o, v in zip(outs, closed.jaxpr.outvars, strict=True)]
         return jax.tree.unflatten(jax.tree.structure(out_shape), leaves)
 
