@@ -76,6 +76,7 @@ from .inputs import signal_derivatives as signal_derivatives
 # isort: split
 # --- simulation ---
 from .simulation import STATUS_NAMES as STATUS_NAMES
+from .simulation import LoopedRungeKutta as LoopedRungeKutta
 from .simulation import PredictiveController as PredictiveController
 from .simulation import SimulationOptions as SimulationOptions
 from .simulation import SimulationProblem as SimulationProblem

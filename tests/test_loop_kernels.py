@@ -117,12 +117,13 @@ def _compiled_chunk(monkeypatch, *args, **kwargs) -> str:
 def test_the_pools_loops_are_single_kernels_on_cpu(monkeypatch, lanes, scalarize):
     """The Chaplygin sleigh under the Schur solve: every while loop of the compiled chunk
     (one pool, or a pool of 4 narrowing to 1; and the batch benchmark's settings, the
-    scalar right-hand side with diffrax's Dopri8, whose stages and sines run in inner
-    loops) is inside a call XLA:CPU emits as one kernel. A scatter, a sort, a custom call
+    scalar right-hand side with `LoopedRungeKutta(Dopri8)`, whose stages (a switch over
+    the stage inputs) and sines run in inner loops) is inside a call XLA:CPU emits as one
+    kernel. A scatter, a sort, a custom call
     or an Eigen matrix product in a loop would leave it a while of separate kernels (the
     lanes=4 case fails with one scatter back)."""
     qdot0 = jnp.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.5, 0.0, 0.0]])  # straight ahead: x = v t
-    extra = dict(scalarize=True, solver=diffrax.Dopri8()) if scalarize else {}
+    extra = dict(scalarize=True, solver=js.LoopedRungeKutta(diffrax.Dopri8())) if scalarize else {}
     traj, text = _compiled_chunk(
         monkeypatch, js.ChaplyginSleigh(), jnp.zeros((3, 3)), qdot0, t1=1.0, ts=jnp.linspace(0.0, 1.0, 5),
         model="nonholonomic", linear_solver="schur", lanes=lanes, **extra,

@@ -45,6 +45,7 @@ from ._problem import make_problem as make_problem
 from ._scalarize import scalarize as scalarize
 from ._simulate import integrate as integrate
 from ._simulate import simulate as simulate
+from ._solvers import LoopedRungeKutta as LoopedRungeKutta
 from ._solvers import UnrolledRungeKutta as UnrolledRungeKutta
 from ._solvers import initial_step as initial_step
 from ._trajectory import STATUS_NAMES as STATUS_NAMES

@@ -30,7 +30,7 @@ from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from ._controllers import PredictiveController
 from ._events import ENDED_AT_EVENT, ENDED_AT_MAX_STEPS, ENDED_OTHERWISE, ENDED_SUCCESSFULLY
-from ._solvers import UnrolledRungeKutta, initial_step
+from ._solvers import LoopedRungeKutta, UnrolledRungeKutta, initial_step
 
 NARROWING = 8
 """When the queue is empty and at most `lanes // NARROWING` lanes are still running, they
@@ -408,7 +408,7 @@ def padded_size(size: int, multiple: int, solver, controller) -> int:
     stages are entrywise, and a controller whose only use of the state's size is its
     `norm`: `PredictiveController`, `PIDController`, or `ConstantStepSize`, which has none),
     else `size`."""
-    explicit = isinstance(solver, (diffrax.AbstractERK, UnrolledRungeKutta))
+    explicit = isinstance(solver, (diffrax.AbstractERK, UnrolledRungeKutta, LoopedRungeKutta))
     sized = isinstance(controller, (*_NORMED, diffrax.ConstantStepSize))
     if multiple <= 1 or not (explicit and sized):
         return size
