@@ -61,8 +61,12 @@ T1, NUM_OUT, TOL, MAX_STEPS = 10.0, 101, 1e-8, 16384
 # (`scalarize`), with diffrax's own Dopri8 (its stages in a loop, so the rhs is compiled
 # once): 1.5-1.9x the throughput of PREVIOUS and a quarter of its compile time
 # (2026-12-18, one process, interleaved). With the stages unrolled the scalar rhs is
-# compiled 13 times into one loop kernel and runs ~3x slower an evaluation.
-SETTINGS = dict(linear_solver="schur", solver=diffrax.Dopri8(), scalarize=True)
+# compiled 13 times into one loop kernel and runs ~3x slower an evaluation. Since
+# 2026-12-21 `LoopedRungeKutta(Dopri8)`: the stages still in a loop (one rhs), but each
+# stage input over its nonzero coefficients only (diffrax's loop takes whole rows of the
+# tableau): 1.04-1.20x the throughput of diffrax's Dopri8 (one process, 6 interleaved
+# rounds), the same compile time.
+SETTINGS = dict(linear_solver="schur", solver=js.LoopedRungeKutta(diffrax.Dopri8()), scalarize=True)
 # The settings until 2026-12-18: the array rhs, stages unrolled (js.UnrolledRungeKutta).
 PREVIOUS = dict(linear_solver="schur", solver=js.UnrolledRungeKutta(diffrax.Dopri8()), scalarize=False)
 PREVIOUS_NAME = "array rhs, unrolled Dopri8"
@@ -366,7 +370,8 @@ def run(
         lanes=lanes if lanes is not None else js.simulation.default_lanes(jax.devices()),
         loop_kernels=js.loop_kernels(),
         single_lane_step_us=single_lane_us,
-        solver="Dopri8, scalarize=True, linear_solver='schur', cost_hint='speed', pool of lanes",
+        solver="LoopedRungeKutta(Dopri8), scalarize=True, linear_solver='schur', cost_hint='speed', "
+        "pool of lanes",
         end_difference_from_previous=float(np.nanmax(np.abs(np.asarray(prev_first.q - traj.q)[:, -1]))),
         references=ref_info,
     )
