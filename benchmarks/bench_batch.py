@@ -67,6 +67,12 @@ T1, NUM_OUT, TOL, MAX_STEPS = 10.0, 101, 1e-8, 16384
 # tableau): 1.04-1.20x the throughput of diffrax's Dopri8 (one process, 6 interleaved
 # rounds), the same compile time.
 SETTINGS = dict(linear_solver="schur", solver=js.LoopedRungeKutta(diffrax.Dopri8()), scalarize=True)
+# Lanes a device where the pool's loop is one XLA:CPU kernel: 4, not `default_lanes`' 1.
+# LoopedRungeKutta's sparse stage inputs vectorise across lanes (diffrax's Dopri8 loop did
+# not: 1 lane was its fastest): 1,024 conditions, 2 devices, one process, 5 interleaved
+# rounds (2026-12-21), best 4,120 / 5,404 traj/s on 4 lanes against 3,464 / 4,933 on 1, for
+# a first call of 15 s instead of 9 s (why `default_lanes` stays 1).
+CPU_LANES = 4
 # The settings until 2026-12-18: the array rhs, stages unrolled (js.UnrolledRungeKutta).
 PREVIOUS = dict(linear_solver="schur", solver=js.UnrolledRungeKutta(diffrax.Dopri8()), scalarize=False)
 PREVIOUS_NAME = "array rhs, unrolled Dopri8"
@@ -208,6 +214,8 @@ def run(
 ) -> list[dict]:
     """The figures of this benchmark, each next to its reference where there is one."""
     warnings.simplefilter("ignore", js.PhysicalityWarning)
+    if lanes is None and js.loop_kernels():
+        lanes = CPU_LANES
     n = 256 if quick else 1024
     stride = scipy_every or (8 if quick else 1)
     params, q0, qdot0 = initial_conditions(n)
@@ -386,7 +394,10 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="256 trajectories instead of 1024")
     parser.add_argument("--chunk-size", type=int, default=1024)
     parser.add_argument(
-        "--lanes", type=int, default=None, help="lanes of each device's pool (default: default_lanes)"
+        "--lanes",
+        type=int,
+        default=None,
+        help="lanes of each device's pool (default: CPU_LANES with loop kernels, else default_lanes)",
     )
     parser.add_argument("--scipy-every", type=int, default=None, help="time SciPy on every k-th condition")
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")

@@ -15,7 +15,7 @@ What lives where (one concept a file):
 - `_scalarize.py`: `scalarize`, a right-hand side as the scalar program of its entries
   (fewer, fused XLA kernels per step);
 - `_controllers.py`: `PredictiveController`, the default step-size control;
-- `_solvers.py`: `UnrolledRungeKutta` and the first step of an adaptive integration;
+- `_solvers.py`: `UnrolledRungeKutta`, `LoopedRungeKutta` and the first step of an adaptive integration;
 - `_hamilton_jacobi.py`: `integrate_guler`, the total differential equations of Güler's
   Hamilton–Jacobi method (singular Lagrangians, thesis §1.9) along t.
 

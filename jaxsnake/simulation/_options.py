@@ -86,11 +86,12 @@ class SimulationOptions(eqx.Module):
     - `scalarize`: evaluate the right-hand side and the singularity indicators as the
       scalar programs of their entries (`jaxsnake.scalarize`): the same values to
       round-off, with the structural zeros of the mass matrix folded at trace time: about
-      a third of the cost of an evaluation on CPU. Use it with diffrax's own Runge–Kutta
-      methods, which evaluate the stages in a loop (the batch benchmark with `Dopri8`:
-      1.5–1.9× the throughput of the array right-hand side under `UnrolledRungeKutta`,
-      compiled in a quarter of the time); `UnrolledRungeKutta` inlines the program once
-      a stage and runs it ~3× slower an evaluation.
+      a third of the cost of an evaluation on CPU. Use it with a solver that evaluates
+      the stages in a loop, `LoopedRungeKutta` (what the batch benchmark runs, with
+      `Dopri8`) or diffrax's own Runge–Kutta methods (with `Dopri8`: 1.5–1.9× the
+      throughput of the array right-hand side under `UnrolledRungeKutta`, compiled in a
+      quarter of the time); `UnrolledRungeKutta` inlines the program once a stage and
+      runs it ~3× slower an evaluation.
       Needs `linear_solver="schur"`, and a right-hand side without control flow
       (`cond`, `while`) or indices known only at run time.
 

@@ -8,8 +8,13 @@ array right-hand side costs 0.34–0.39 µs an evaluation inside an XLA:CPU loop
 (`jaxsnake._xla`), its scalar program 0.10–0.12 µs, the same as the closed form typed by
 hand in `jnp` (0.11 µs; one core, 2026-12-18). Its cost is paid per evaluation, so use it
 with a solver that evaluates the right-hand side in a loop (diffrax's own Runge–Kutta
-methods run their stages in one): unrolled 13 times into one kernel
+methods and `LoopedRungeKutta` run their stages in one): unrolled 13 times into one kernel
 (`UnrolledRungeKutta`), the scalar program ran at ~0.3 µs an evaluation.
+
+Sines and cosines are most of what is left (XLA:CPU calls libm for float64): each angle's
+are computed once, and those of a sum a ± b by the addition theorems from those of a and b
+where that leaves fewer angles (`_Trigonometry`): the thesis board's θ + φ, θ − φ and φ
+become θ and φ.
 
 `scalarize` traces f to a jaxpr once and evaluates that jaxpr with every array replaced
 by the NumPy object array of its entries: each entry is either a Python number (an

@@ -1,5 +1,5 @@
-"""Solvers: diffrax's explicit Runge–Kutta methods with their stages unrolled, and the
-first step of an adaptive integration."""
+"""Solvers: diffrax's explicit Runge–Kutta methods with their stages unrolled, or in a loop
+over sparse stage inputs, and the first step of an adaptive integration."""
 
 from typing import ClassVar
 
