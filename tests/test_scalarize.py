@@ -117,7 +117,9 @@ def test_sums_of_angles_are_expanded_only_where_that_leaves_fewer_angles():
     addition theorems leave, worked out by hand: sin(a + b) alone keeps its one angle (the
     theorems would need two); with cos(a − b) and sin b beside it, 3 angles become 2 (a, b);
     a sum of three, sin(a + b + c) with sin a, sin b, sin c, becomes the 3 of a, b, c (not
-    4); sin(a + b) beside sin(a + c) and sin b, 3 angles, stays at 3 whichever is expanded."""
+    4); sin(a + b) beside sin(a + c) and sin b, 3 angles, stays at 3 whichever is expanded;
+    sin(sin a + b) is a sum of sin a and b, not of a and b, and is left as it is. The
+    derivative through the identities: d/da of the second case is cos 2a."""
     x = jnp.array([0.3, -1.1, 2.4])
     a, b, c = np.asarray(x)
     cases = [
@@ -128,12 +130,14 @@ def test_sums_of_angles_are_expanded_only_where_that_leaves_fewer_angles():
          np.sin(a + b + c) + np.sin(a) + np.sin(b) + np.sin(c), (3, 3)),
         (lambda x: jnp.sin(x[0] + x[1]) + jnp.sin(x[0] + x[2]) + jnp.sin(x[1]),
          np.sin(a + b) + np.sin(a + c) + np.sin(b), (3, 0)),
+        # sin(sin a + b) is not a sum of a and b: 3 angles, none expanded
+        (lambda x: jnp.sin(jnp.sin(x[0]) + x[1]) + jnp.sin(x[1]),
+         np.sin(np.sin(a) + b) + np.sin(b), (3, 0)),
     ]  # fmt: skip
     for f, want, counts in cases:
         got_counts, got = _trigonometry(f, x)
         assert got_counts[0] == counts[0] and got_counts[1] in (0, counts[1])
         np.testing.assert_allclose(float(got), want, rtol=1e-15, atol=1e-15)
-    # the derivative through the identities: d/da sin(a + b) cos(a - b) = cos(2a)
     grad = jax.grad(js.scalarize(lambda x: jnp.sin(x[0] + x[1]) * jnp.cos(x[0] - x[1]) + jnp.sin(x[1])))(x)
     np.testing.assert_allclose(float(grad[0]), np.cos(2 * a), rtol=1e-14)
 

@@ -55,6 +55,31 @@ def test_one_step_equals_diffrax_and_the_unrolled_stages(method):
             np.testing.assert_allclose(float(got_leaf), float(want_leaf), rtol=1e-15, atol=1e-15)
 
 
+def test_the_gradient_of_a_step_equals_the_unrolled_stages():
+    """Oracle: reverse mode through `UnrolledRungeKutta(Dopri8)`'s step (the same stages in
+    straight-line code), to 1e-12, of a scalar of y1 and the error estimate with respect to
+    y0 and the parameter; and central finite differences of the same scalar (1e-7)."""
+    term = diffrax.ODETerm(_pendulum)
+    method = diffrax.Dopri8()
+
+    def value(solver, y0, args):
+        f0 = _pendulum(0.2, y0, args)
+        y1, err, _, _, _ = solver.step(term, 0.2, 0.45, y0, args, f0, False)
+        return jnp.sin(y1["theta"]) * y1["omega"] + 1e3 * err["omega"]
+
+    y0 = {"theta": jnp.asarray(0.7), "omega": jnp.asarray(-0.4)}
+    grads = [
+        jax.jit(jax.grad(lambda y, a, s=s: value(s, y, a), argnums=(0, 1)))(y0, 2.5)
+        for s in (js.LoopedRungeKutta(method), js.UnrolledRungeKutta(method))
+    ]
+    for g, w in zip(jax.tree.leaves(grads[0]), jax.tree.leaves(grads[1]), strict=True):
+        np.testing.assert_allclose(float(g), float(w), rtol=1e-12, atol=1e-15)
+    h = 1e-5
+    looped = js.LoopedRungeKutta(method)
+    fd = (value(looped, y0, 2.5 + h) - value(looped, y0, 2.5 - h)) / (2 * h)
+    np.testing.assert_allclose(float(grads[0][1]), float(fd), rtol=1e-7)
+
+
 def test_a_solve_takes_diffrax_s_steps_and_the_batch_equals_simulate():
     """Oracles, on three thesis boards with the scalar right-hand side (as the batch
     benchmark runs them): `simulate` with diffrax's Dopri8 against

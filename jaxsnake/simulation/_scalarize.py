@@ -213,8 +213,8 @@ class _Trigonometry:
         label = self.label(x)
         if label is not None:
             self.angles.add(label)
-        if self.survey:  # a stand-in of the right type: the survey's values are not used
-            return x, x
+        if self.survey:  # new, unlabelled stand-ins: the survey's values are not used
+            return -x, -x
         if id(x) not in self.values:
             if label in self.expand:
                 a, b, sign = self.sums[label]

@@ -126,7 +126,15 @@ class LoopedRungeKutta(_ExplicitRungeKutta):
     `fori_loop` on one core cost (2026-12-21, best of 7, one process): this solver 2.25 µs,
     diffrax's `Dopri8` 2.70 µs, `UnrolledRungeKutta(Dopri8)` about the same (its
     evaluations cost more: 13 copies of the program); with a trivial right-hand side 0.40,
-    0.88 and 0.17 µs.
+    0.88 and 0.17 µs. Its stage inputs also vectorise across a pool's lanes, which
+    diffrax's do not: a lane-step cost 2.37 µs on 1 lane and 1.41 µs on 4 (diffrax's
+    `Dopri8`: 2.58 and 4.38 µs), hence the batch benchmark's 4 lanes a device.
+
+    **Arguments:** `method`, an explicit `diffrax` Runge–Kutta solver (its Butcher tableau
+    is used). The loop has a fixed trip count, so reverse-mode gradients pass through it.
+
+    **Raises:** `ValueError` for a method without an explicit Butcher tableau (e.g.
+    `diffrax.Kvaerno5()`).
     """
 
     method: diffrax.AbstractERK = diffrax.Dopri8()
