@@ -53,9 +53,9 @@ class _ExplicitRungeKutta(diffrax.AbstractAdaptiveSolver):
     def init(self, terms, t0, t1, y0, args):
         return terms.vf(t0, y0, args) if self.method.tableau.fsal else None
 
-    def stages(self, terms, t0, t1, y0, args, f0) -> tuple[list, PyTree]:
+    def stages(self, terms, t0, t1, y0, args, f0) -> tuple[list, PyTree, PyTree]:
         """The stage increments k₀ … k_s (each f(tᵢ, yᵢ) times the control) from f₀ = f(t₀, y₀),
-        and the last stage's f."""
+        the last stage's f and its input y_s (y1 of an SSAL tableau)."""
         raise NotImplementedError
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
@@ -66,11 +66,8 @@ class _ExplicitRungeKutta(diffrax.AbstractAdaptiveSolver):
             f0 = solver_state
         else:
             f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
-        ks, fi = self.stages(terms, t0, t1, y0, args, f0)
-        if tableau.ssal:
-            y1 = jtu.tree_map(jnp.add, y0, _combine(tableau.a_lower[-1], ks[:-1]))
-        else:
-            y1 = jtu.tree_map(jnp.add, y0, _combine(tableau.b_sol, ks))
+        ks, fi, y_last = self.stages(terms, t0, t1, y0, args, f0)
+        y1 = y_last if tableau.ssal else jtu.tree_map(jnp.add, y0, _combine(tableau.b_sol, ks))
         y_error = _combine(tableau.b_error, ks)
         dense_info = dict(y0=y0, y1=y1, k=jtu.tree_map(lambda *k: jnp.stack(k), *ks))
         return y1, y_error, dense_info, (fi if tableau.fsal else None), diffrax.RESULTS.successful
@@ -104,12 +101,12 @@ class UnrolledRungeKutta(_ExplicitRungeKutta):
 
     def stages(self, terms, t0, t1, y0, args, f0):
         tableau, control = self.method.tableau, terms.contr(t0, t1)
-        ks, fi = [terms.prod(f0, control)], None
+        ks, fi, yi = [terms.prod(f0, control)], None, None
         for a_i, c_i in zip(tableau.a_lower, tableau.c, strict=True):
             yi = jtu.tree_map(jnp.add, y0, _combine(a_i, ks))
             fi = terms.vf(_stage_time(t0, t1, c_i), yi, args)
             ks.append(terms.prod(fi, control))
-        return ks, fi
+        return ks, fi, yi
 
 
 class LoopedRungeKutta(_ExplicitRungeKutta):
@@ -167,7 +164,10 @@ class LoopedRungeKutta(_ExplicitRungeKutta):
 
         F = jax.lax.fori_loop(0, S - 1, body, F)
         fs = [row(F, j) for j in range(S)]
-        return [terms.prod(f, control) for f in fs], fs[-1]
+        # the last stage's input as the loop formed it (the same operations, so y1 of an
+        # SSAL tableau is the point its carried f was evaluated at)
+        y_last = branches[-1](F)[1]
+        return [terms.prod(f, control) for f in fs], fs[-1], y_last
 
 
 def initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0):
