@@ -136,4 +136,37 @@ def test_bad_settings_raise(kwargs, match):
 def test_it_is_the_default_and_follows_the_tolerances():
     controller = js.SimulationOptions(t1=1.0, rtol=1e-7, atol=1e-9).stepsize_controller
     assert isinstance(controller, js.PredictiveController)
-    assert (controller.rtol, controller.atol) == (1e-7, 1e-9)
+    assert (float(controller.rtol), float(controller.atol)) == (1e-7, 1e-9)
+
+
+def test_a_new_tolerance_reuses_the_compiled_solve_and_gives_the_static_tolerances_result():
+    """Oracles: JAX's compile events, and a second formulation bit for bit. The default
+    controller holds its tolerances as arrays, so a solve at another tolerance (a
+    convergence study) runs the program compiled for the first; its outputs equal, bit for
+    bit, those of the controller given with the tolerances as Python floats (static parts
+    of a program compiled for them alone)."""
+    from jax import monitoring
+
+    compiles = []
+
+    def listen(event, _, **kw):
+        name = kw.get("fun_name", "")
+        if event.endswith("backend_compile_duration") and "solve_initial_value_problem" in name:
+            compiles.append(name)
+
+    tolerances = (1e-4, 1e-12)
+    q0, qdot0 = jnp.array([0.1, 0.2, 0.0]), jnp.array([0.3, -0.2, 0.0])
+    options = dict(t1=0.9, ts=jnp.linspace(0.0, 0.9, 5))  # shapes of this test only
+    monitoring.register_event_duration_secs_listener(listen)
+    try:
+        runs = [js.simulate(js.Heisenberg(), q0, qdot0, rtol=tol, atol=tol, **options) for tol in tolerances]
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert len(compiles) == 1, compiles
+    assert int(runs[1].num_steps) > int(runs[0].num_steps)  # the tolerance reached the run
+    for tol, run in zip(tolerances, runs, strict=True):
+        floats = js.PredictiveController(rtol=tol, atol=tol)
+        static = js.simulate(js.Heisenberg(), q0, qdot0, stepsize_controller=floats, **options)
+        assert int(static.num_steps) == int(run.num_steps)
+        np.testing.assert_array_equal(np.asarray(static.q), np.asarray(run.q))
+        np.testing.assert_array_equal(np.asarray(static.qdot), np.asarray(run.qdot))

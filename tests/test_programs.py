@@ -55,7 +55,7 @@ def test_options_that_change_the_trace_change_the_key():
     same = key(SimulationOptions(**base)), key(SimulationOptions(**base))
     assert same[0] == same[1]
     for change in (
-        dict(rtol=1e-9),
+        dict(stepsize_controller=diffrax.PIDController(rtol=1e-9, atol=1e-8)),  # floats: static
         dict(solver=diffrax.Dopri8()),
         dict(formulation="hamiltonian"),
         dict(linear_solver="schur"),
@@ -64,8 +64,10 @@ def test_options_that_change_the_trace_change_the_key():
         dict(ts=jnp.linspace(0.0, 1.0, 11)),
     ):
         assert key(SimulationOptions(**base | change)) != same[0], change
-    # t1 is an array: its value is an argument of the program, not part of its key
+    # t1 and the default controller's tolerances are arrays: their values are arguments
+    # of the program, not part of its key
     assert key(SimulationOptions(**base | dict(t1=2.0, ts=jnp.linspace(0.0, 2.0, 101)))) == same[0]
+    assert key(SimulationOptions(**base | dict(rtol=1e-9, atol=1e-11))) == same[0]
 
 
 def test_systems_and_controls_of_the_package_have_keys():

@@ -76,7 +76,11 @@ class SimulationOptions(eqx.Module):
       (Gustafsson's predictive control: where the step must shrink step after step, as
       near a singular configuration, it rejects few steps, which diffrax's
       `PIDController` does every other step) at `rtol` = `atol` = 1e-10, and for `dt0`
-      the controller's initial-step selection.
+      the controller's initial-step selection. The default controller holds `rtol` and
+      `atol` as arrays, values of the compiled solve rather than parts of it: a run at
+      another tolerance (a convergence study) reuses the program compiled for the first.
+      A controller passed in keeps its fields as given (Python floats there are static:
+      one compilation per tolerance).
     - `stop_at_singularity`: stop, by a diffrax event located by bisection, where the
       constraints lose rank or the system matrix (2.27) becomes singular.
     - `stabilization`: Baumgarte α ≥ 0 [1/s] of the nonholonomic model.
@@ -170,9 +174,12 @@ class SimulationOptions(eqx.Module):
         check_times(self.t0, self.t1, self.ts)
         self.stabilization = as_float(stabilization)
         self.solver = diffrax.Tsit5() if solver is None else solver
-        self.stepsize_controller = (
-            PredictiveController(rtol=rtol, atol=atol) if stepsize_controller is None else stepsize_controller
-        )
+        if stepsize_controller is None:
+            # Tolerances as arrays, not Python floats: a float would be a static part of
+            # every compiled solve, so that each tolerance compiled a program of its own.
+            with jax.ensure_compile_time_eval():
+                stepsize_controller = PredictiveController(rtol=as_float(rtol), atol=as_float(atol))
+        self.stepsize_controller = stepsize_controller
         self.adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
         self.progress_meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter
         self.dt0 = dt0
