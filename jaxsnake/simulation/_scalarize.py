@@ -618,7 +618,11 @@ def scalarize(f):
         expand = frozenset()
         if _has_trigonometry(closed.jaxpr):
             survey = _Trigonometry()
-            jax.make_jaxpr(lambda *xs: _evaluate(closed, xs, survey) and None)(*flat)
+
+            def record(*xs):  # traced only for what `survey` records; its outputs are unused
+                _evaluate(closed, xs, survey)
+
+            jax.make_jaxpr(record)(*flat)
             expand = survey.plan()
         outs = _evaluate(closed, flat, _Trigonometry(expand))
         leaves = [_array(o, v.aval) for o, v in zip(outs, closed.jaxpr.outvars, strict=True)]
