@@ -2,9 +2,10 @@
 
 What lives here: L → mass matrix, Euler–Lagrange terms, momenta, energy (`_lagrangian`);
 the Legendre transform, H and Hamilton's equations (`_hamiltonian`); constraint
-one-forms → L₁ and the Lagrange–d'Alembert solve (`_constrained`); Lie brackets
-(`_lie`); small dense linear algebra for batches (`_linalg`); the array checks and the
-float cast every layer shares (`_checks`). A new formulation is a new function here.
+one-forms → L₁ and the Lagrange–d'Alembert solve (`_constrained`), and that solve's
+reverse-mode rule by its adjoint (`_pullback`); Lie brackets (`_lie`); small dense
+linear algebra for batches (`_linalg`); the array checks and the float cast every layer
+shares (`_checks`). A new formulation is a new function here.
 
 Nothing here knows of snakeboards, integration or plotting.
 """

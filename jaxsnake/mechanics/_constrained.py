@@ -63,11 +63,38 @@ def saddle_point_solve(
     **Raises:** `ValueError` if that matrix is singular and `check` (never a
     pseudo-inverse).
     """
-    n, k = M.shape[0], A.shape[0]
-    K = jnp.block([[M, -A.T], [A, jnp.zeros((k, k), M.dtype)]])
-    K = check_regular(K, "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
+    n = M.shape[0]
+    K = check_regular(saddle_point_matrix(M, A), "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
     sol = (jnp.linalg.solve if solve is None else solve)(K, jnp.concatenate([f, b]))
     return sol[:n], sol[n:]
+
+
+def saddle_point_matrix(M: Float[Array, "n n"], A: Float[Array, "k n"]) -> Float[Array, "N N"]:
+    """K = [[M, −Aᵀ], [A, 0]], N = n + k: the matrix of `saddle_point_solve`."""
+    k = A.shape[0]
+    return jnp.block([[M, -A.T], [A, jnp.zeros((k, k), M.dtype)]])
+
+
+def constraint_rows(
+    constraint_forms: ConstraintForms | None,
+    q: Float[Array, " n"],
+    qdot: Float[Array, " n"],
+    stabilization,
+    prescribed: tuple[Float[Array, "r n"], Float[Array, " r"]] | None,
+) -> tuple[Float[Array, "k n"], Float[Array, " k"]] | None:
+    """(A, b) of the acceleration constraints A q̈ = b of (1.47): the rows W(q) with
+    b = −Ẇ q̇ − α W q̇, then the prescribed rows Bᵀ with b = s̈; `None` without either."""
+    rows, rhs = [], []
+    if constraint_forms is not None:
+        W = constraint_forms(q)
+        rows.append(W)
+        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * broadcast_matmul(W, qdot))
+    if prescribed is not None:
+        rows.append(prescribed[0])
+        rhs.append(prescribed[1])
+    if not rows:
+        return None
+    return jnp.concatenate(rows), jnp.concatenate(rhs)
 
 
 def lagrange_dalembert(
@@ -81,6 +108,7 @@ def lagrange_dalembert(
     prescribed: tuple[Float[Array, "r n"], Float[Array, " r"]] | None = None,
     check: bool = True,
     solve: Callable | None = None,
+    reverse_rule: bool = False,
 ) -> tuple[Float[Array, " n"], Float[Array, " k"]]:
     """q̈ and the multipliers λ of the Lagrange–d'Alembert equations (1.47), (3.1).
 
@@ -94,28 +122,30 @@ def lagrange_dalembert(
 
     **Arguments:** `L(q, qdot)`; `constraint_forms(q)` of shape `(k, n)`, or `None` for
     none; `q`, `qdot` of shape `(n,)`; `force` F of shape `(n,)`; `solve` as for
-    `saddle_point_solve`.
+    `saddle_point_solve`; `reverse_rule`: reverse-mode derivatives by the adjoint of the
+    linear system (`lagrange_dalembert_with_pullback`: one transposed solve and
+    directional derivatives of L and W, no third derivative tensor of L formed). The
+    values are the same; forward-mode autodiff (`jax.jvp`) through it is not defined.
 
     **Returns:** `(qddot, multipliers)`: λ (k,) then ν (r,); Wᵀλ is the constraint force.
     Without constraints at all, `(accelerations(...), [])`.
 
     **Raises:** `ValueError` for a singular system matrix when `check` is set.
     """
+    if reverse_rule:
+        from ._pullback import lagrange_dalembert_with_pullback  # it builds on this module
+
+        return lagrange_dalembert_with_pullback(
+            L, constraint_forms, q, qdot, force, stabilization, prescribed, check, solve
+        )
     M, f = euler_lagrange_terms(L, q, qdot)
     if force is not None:
         f = f + force
-    rows, rhs = [], []
-    if constraint_forms is not None:
-        W = constraint_forms(q)
-        rows.append(W)
-        rhs.append(-constraint_drift(constraint_forms, q, qdot) - stabilization * broadcast_matmul(W, qdot))
-    if prescribed is not None:
-        rows.append(prescribed[0])
-        rhs.append(prescribed[1])
-    if not rows:
+    constraints = constraint_rows(constraint_forms, q, qdot, stabilization, prescribed)
+    if constraints is None:
         M = check_regular(M, "the mass matrix ∂²L/∂q̇²", check)
         return (jnp.linalg.solve if solve is None else solve)(M, f), jnp.zeros(0, q.dtype)
-    return saddle_point_solve(M, f, jnp.concatenate(rows), jnp.concatenate(rhs), check=check, solve=solve)
+    return saddle_point_solve(M, f, *constraints, check=check, solve=solve)
 
 
 def multiplier_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int) -> Lagrangian:
