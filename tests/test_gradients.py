@@ -118,8 +118,16 @@ def _extended_torque_case():
     return problem, gait, params, q0, qdot0
 
 
+def _nonholonomic_shape_schur_case():
+    """The shape case with the Schur solve, whose reverse mode is the adjoint rule of the
+    Lagrange–d'Alembert solve (`Dynamics.reverse_rule`), not autodiff of its arithmetic."""
+    problem, *rest = _nonholonomic_shape_case()
+    return (dataclasses.replace(problem, linear_solver="schur"), *rest)
+
+
 CASES = {
     "nonholonomic-shape": (_nonholonomic_shape_case, False),
+    "nonholonomic-shape-schur": (_nonholonomic_shape_schur_case, False),
     "nonholonomic-torque": (_nonholonomic_torque_case, True),
     "extended-torque": (_extended_torque_case, True),
 }

@@ -41,9 +41,12 @@ class GaitProblem(eqx.Module):
       "lu" (LAPACK, the default) or "schur" (plain jnp operations). On a CPU with loop
       kernels (`jaxsnake.loop_kernels()`) "schur" leaves no LAPACK call in the
       integration loop, which XLA:CPU then compiles into one kernel: the drive task's
-      forward run took 0.34 ms instead of 1.96 ms and its reverse-mode gradient 2.3 ms
-      instead of 7.3 ms (same values to the last printed digit), for a gradient that
-      compiles in 15 s instead of 8 s.
+      forward run took 0.34 ms instead of 1.96 ms (2026-12-15). Its reverse-mode gradient
+      differentiates the saddle-point solve by the solve's adjoint
+      (`mechanics.lagrange_dalembert(reverse_rule=True)`), not by autodiff of the Schur
+      arithmetic: on 2026-12-21 it took 3.07–3.10× its own forward run (4.2–4.5× before)
+      and 0.71–0.75× the LU forward run, the two gradients 8.5e-14 apart; it compiled in
+      31–33 s against 21 s for LU's (39–41 s before the rule; a slow hour).
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.

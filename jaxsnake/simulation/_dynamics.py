@@ -62,12 +62,16 @@ class Dynamics(eqx.Module):
     `linear_solver` ("lu" or "schur", see `mechanics._linalg`) picks how the mass or
     saddle-point matrix is solved; `scalarize` evaluates f as the scalar program of its
     entries (`scalarize`: the same values to round-off, the structural zeros folded).
+    `reverse_rule` differentiates the Lagrange–d'Alembert solve in reverse mode by its
+    adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`), not by autodiff of its
+    arithmetic: the same values, and no forward mode through it (`jax.jvp`).
     """
 
     model: str = eqx.field(static=True)
     formulation: str = eqx.field(static=True)
     linear_solver: str = eqx.field(static=True, default="lu")
     scalarize: bool = eqx.field(static=True, default=False)
+    reverse_rule: bool = eqx.field(static=True, default=False)
 
     def matrix_solve(self, system):
         """The solve `(K, rhs) -> K⁻¹ rhs` of the model's matrices, or `None` for
@@ -105,6 +109,7 @@ class Dynamics(eqx.Module):
             prescribed=prescribed,
             check=False,
             solve=self.matrix_solve(system),
+            reverse_rule=self.reverse_rule,
         )
 
     def __call__(self, t, y, args):

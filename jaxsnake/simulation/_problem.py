@@ -4,6 +4,7 @@ element, for `simulate_batch`, through the same checks and messages."""
 
 import warnings
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -39,6 +40,19 @@ def control_argument(control, inputs):
     return control
 
 
+def reverse_rule(options: SimulationOptions) -> bool:
+    """Whether the right-hand side differentiates its solve by the adjoint rule
+    (`Dynamics.reverse_rule`): under the checkpointed adjoint, which admits no forward
+    mode anyway, with the Schur solve (whose autodiff pullback it makes 3.3× cheaper for
+    the thesis board; with LU it gained nothing: the LAPACK calls dominate), and not on
+    the scalar program, which `scalarize` builds by reading the jaxpr."""
+    return (
+        isinstance(options.adjoint, diffrax.RecursiveCheckpointAdjoint)
+        and options.linear_solver == "schur"
+        and not options.scalarize
+    )
+
+
 class SimulationProblem(eqx.Module):
     """One simulation, checked: the system, its control, the initial state `y0` of the
     formulation ((q, q̇) or (q, p), each of N = `model_dimension` entries), the signs of
@@ -54,7 +68,7 @@ class SimulationProblem(eqx.Module):
     @property
     def dynamics(self) -> Dynamics:
         o = self.options
-        return Dynamics(o.model, o.formulation, o.linear_solver, o.scalarize)
+        return Dynamics(o.model, o.formulation, o.linear_solver, o.scalarize, reverse_rule(o))
 
     @property
     def dimension(self) -> int:
