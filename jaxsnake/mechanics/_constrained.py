@@ -138,14 +138,35 @@ def lagrange_dalembert(
         return lagrange_dalembert_with_pullback(
             L, constraint_forms, q, qdot, force, stabilization, prescribed, check, solve
         )
+    K, r = lagrange_dalembert_system(L, constraint_forms, q, qdot, force, stabilization, prescribed, check)
+    sol = (jnp.linalg.solve if solve is None else solve)(K, r)
+    n = q.shape[0]
+    return sol[:n], sol[n:]
+
+
+def lagrange_dalembert_system(
+    L: Lagrangian,
+    constraint_forms: ConstraintForms | None,
+    q: Float[Array, " n"],
+    qdot: Float[Array, " n"],
+    force: Float[Array, " n"] | None,
+    stabilization,
+    prescribed: tuple[Float[Array, "r n"], Float[Array, " r"]] | None,
+    check: bool,
+) -> tuple[Float[Array, "N N"], Float[Array, " N"]]:
+    """(K, r) of the linear system K [q̈; λ; ν] = r that `lagrange_dalembert` solves:
+    K = [[M, −Aᵀ], [A, 0]] with A the constraint rows (`constraint_rows`) and
+    r = [f + F; b]; without constraints K = M and r = f + F. The arguments are those of
+    `lagrange_dalembert`. **Raises:** as `lagrange_dalembert`, for a singular K."""
     M, f = euler_lagrange_terms(L, q, qdot)
     if force is not None:
         f = f + force
     constraints = constraint_rows(constraint_forms, q, qdot, stabilization, prescribed)
     if constraints is None:
-        M = check_regular(M, "the mass matrix ∂²L/∂q̇²", check)
-        return (jnp.linalg.solve if solve is None else solve)(M, f), jnp.zeros(0, q.dtype)
-    return saddle_point_solve(M, f, *constraints, check=check, solve=solve)
+        return check_regular(M, "the mass matrix ∂²L/∂q̇²", check), f
+    A, b = constraints
+    K = check_regular(saddle_point_matrix(M, A), "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
+    return K, jnp.concatenate([f, b])
 
 
 def multiplier_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int) -> Lagrangian:

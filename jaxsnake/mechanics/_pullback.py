@@ -19,9 +19,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
-from ._checks import check_regular
-from ._constrained import constraint_rows, saddle_point_matrix
-from ._lagrangian import euler_lagrange_terms
+from ._constrained import lagrange_dalembert_system
 from ._linalg import broadcast_matmul
 
 
@@ -40,18 +38,10 @@ def lagrange_dalembert_with_pullback(
 
 
 def _system(primal, check):
-    """(K, r) of the solve, built exactly as `lagrange_dalembert` builds them."""
+    """(K, r) of the solve, built as `lagrange_dalembert` builds them."""
     L, W, q, qdot, force, rows, rows_rhs, stabilization = primal
-    M, f = euler_lagrange_terms(L, q, qdot)
-    if force is not None:
-        f = f + force
     prescribed = None if rows is None else (rows, rows_rhs)
-    constraints = constraint_rows(W, q, qdot, stabilization, prescribed)
-    if constraints is None:
-        return check_regular(M, "the mass matrix ∂²L/∂q̇²", check), f
-    A, b = constraints
-    K = check_regular(saddle_point_matrix(M, A), "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
-    return K, jnp.concatenate([f, b])
+    return lagrange_dalembert_system(L, W, q, qdot, force, stabilization, prescribed, check)
 
 
 @eqx.filter_custom_vjp
