@@ -11,6 +11,7 @@ from ._lagrangian import Lagrangian, euler_lagrange_terms
 from ._linalg import broadcast_matmul
 
 ConstraintForms = Callable[[Float[Array, " n"]], Float[Array, "k n"]]
+SADDLE_POINT_MATRIX = "the constrained system matrix [[M, -Wᵀ], [W, 0]]"  # what a singular K is called
 
 
 def extended_lagrangian(L: Lagrangian, constraint_forms: ConstraintForms, n: int) -> Lagrangian:
@@ -64,7 +65,7 @@ def saddle_point_solve(
     pseudo-inverse).
     """
     n = M.shape[0]
-    K = check_regular(saddle_point_matrix(M, A), "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
+    K = check_regular(saddle_point_matrix(M, A), SADDLE_POINT_MATRIX, check)
     sol = (jnp.linalg.solve if solve is None else solve)(K, jnp.concatenate([f, b]))
     return sol[:n], sol[n:]
 
@@ -165,7 +166,7 @@ def lagrange_dalembert_system(
     if constraints is None:
         return check_regular(M, "the mass matrix ∂²L/∂q̇²", check), f
     A, b = constraints
-    K = check_regular(saddle_point_matrix(M, A), "the constrained system matrix [[M, -Wᵀ], [W, 0]]", check)
+    K = check_regular(saddle_point_matrix(M, A), SADDLE_POINT_MATRIX, check)
     return K, jnp.concatenate([f, b])
 
 

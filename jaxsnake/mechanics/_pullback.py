@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
-from ._constrained import lagrange_dalembert_system
+from ._constrained import constraint_drift, lagrange_dalembert_system
 from ._linalg import broadcast_matmul
 
 
@@ -31,29 +31,21 @@ def lagrange_dalembert_with_pullback(
     they close over (a system's fields) receive their cotangents."""
     L = eqx.filter_closure_convert(L, q, qdot)
     W = None if constraint_forms is None else eqx.filter_closure_convert(constraint_forms, q)
-    rows, rows_rhs = (None, None) if prescribed is None else prescribed
-    sol = _solve((L, W, q, qdot, force, rows, rows_rhs, stabilization), check, solve)
+    sol = _solve((L, W, q, qdot, force, stabilization, prescribed), check, solve)
     n = q.shape[0]
     return sol[:n], sol[n:]
 
 
-def _system(primal, check):
-    """(K, r) of the solve, built as `lagrange_dalembert` builds them."""
-    L, W, q, qdot, force, rows, rows_rhs, stabilization = primal
-    prescribed = None if rows is None else (rows, rows_rhs)
-    return lagrange_dalembert_system(L, W, q, qdot, force, stabilization, prescribed, check)
-
-
 @eqx.filter_custom_vjp
 def _solve(primal, check, solve):
-    K, r = _system(primal, check)
+    K, r = lagrange_dalembert_system(*primal, check)
     return (jnp.linalg.solve if solve is None else solve)(K, r)
 
 
 @_solve.def_fwd
 def _solve_fwd(perturbed, primal, check, solve):
     del perturbed
-    K, r = _system(primal, check)
+    K, r = lagrange_dalembert_system(*primal, check)
     if solve is None:  # keep the LU factors: the adjoint solve reuses them
         factors = jsl.lu_factor(K)
         sol = jsl.lu_solve(factors, r)
@@ -77,7 +69,7 @@ def _derivative(fn, x, direction):
 
 def _adjoint_residual(primal, z, sol):
     """Φ = z·r − zᵀ K sol as a function of the solve's inputs, z and sol fixed."""
-    L, W, q, qdot, force, rows, rows_rhs, stabilization = primal
+    L, W, q, qdot, force, stabilization, prescribed = primal
     n = q.shape[0]
     zn, zc, qddot, mu = z[:n], z[n:], sol[:n], sol[n:]
     # zₙ·(∂L/∂q − ∂²L/∂q∂q̇ q̇ − M q̈)
@@ -90,10 +82,11 @@ def _adjoint_residual(primal, z, sol):
     if W is not None:
         Wq = W(q)
         k = Wq.shape[0]
-        drift = _derivative(lambda x: broadcast_matmul(W(x), qdot), q, qdot)
-        value += jnp.dot(zc[:k], -drift - stabilization * broadcast_matmul(Wq, qdot))
+        b = -constraint_drift(W, q, qdot) - stabilization * broadcast_matmul(Wq, qdot)
+        value += jnp.dot(zc[:k], b)
         value += jnp.dot(broadcast_matmul(Wq, zn), mu[:k]) - jnp.dot(zc[:k], broadcast_matmul(Wq, qddot))
-    if rows is not None:
+    if prescribed is not None:
+        rows, rows_rhs = prescribed
         zr = zc[k:]
         value += jnp.dot(zr, rows_rhs) + jnp.dot(rows @ zn, mu[k:]) - jnp.dot(zr, rows @ qddot)
     return value
