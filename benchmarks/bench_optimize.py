@@ -125,35 +125,60 @@ def gradient_cost(task):
 def reverse_gradient_rows(problem) -> list[dict]:
     """Issue 10 §3: one reverse-mode gradient of the drive task (x(4π) by
     `jax.value_and_grad`, 3 gait parameters) against a forward run with the default
-    settings, interleaved in one process; and the same with `linear_solver="schur"`,
-    whose integration loop XLA:CPU compiles into one kernel under loop kernels."""
-    schur = dataclasses.replace(problem, linear_solver="schur")
+    settings (LAPACK's LU), interleaved in one process; and the same with
+    `linear_solver="pivoted"` and `"schur"`, whose integration loops XLA:CPU compiles into
+    one kernel under loop kernels and whose reverse mode is the solve's adjoint rule."""
+    variants = dict(
+        default=problem,
+        pivoted=dataclasses.replace(problem, linear_solver="pivoted"),
+        schur=dataclasses.replace(problem, linear_solver="schur"),
+    )
 
     def x_final(p):
         return lambda a: p.simulate(tasks.drive_task_gait(a[0], a[1], a[2])).q_final[0]
 
-    fns = dict(
-        forward=jax.jit(x_final(problem)),
-        gradient=jax.jit(jax.value_and_grad(x_final(problem))),
-        forward_schur=jax.jit(x_final(schur)),
-        gradient_schur=jax.jit(jax.value_and_grad(x_final(schur))),
-    )
+    fns = {}
+    for name, p in variants.items():
+        fns["forward_" + name] = jax.jit(x_final(p))
+        fns["gradient_" + name] = jax.jit(jax.value_and_grad(x_final(p)))
     a = jnp.array([1.2, 0.6, 0.3])
     t = _interleaved_medians(fns, a)
-    g, gs = np.asarray(fns["gradient"](a)[1]), np.asarray(fns["gradient_schur"](a)[1])
-    note = f"forward {1e3 * t['forward']:.2f} ms, LU (the default); loop kernels {js.loop_kernels()}"
-    return [
-        dict(figure="drive: reverse-mode gradient / forward run (default settings)",
-             value=t["gradient"] / t["forward"], unit="x", reference=3.0, reference_name="target",
-             better="lower"),
-        dict(figure="drive: reverse-mode gradient, linear_solver='schur' / the default forward run",
-             value=t["gradient_schur"] / t["forward"], unit="x", reference=3.0, reference_name=note,
-             better="lower"),
-        dict(figure="drive: the same gradient / its own forward run (schur)",
-             value=t["gradient_schur"] / t["forward_schur"], unit="x", reference=None,
-             reference_name=f"schur forward {1e3 * t['forward_schur']:.2f} ms; "
-             f"max |grad_schur - grad_lu| {np.max(np.abs(gs - g)):.1e}", better="lower"),
-    ]  # fmt: skip
+    g = {name: np.asarray(fns["gradient_" + name](a)[1]) for name in variants}
+    ms = {name: f"{1e3 * t['forward_' + name]:.2f} ms" for name in variants}
+    note = (
+        f"forward {ms['default']}, linear_solver={problem.linear_solver!r}; loop kernels {js.loop_kernels()}"
+    )
+    rows = [
+        dict(
+            figure="drive: reverse-mode gradient / forward run (default settings)",
+            value=t["gradient_default"] / t["forward_default"],
+            unit="x",
+            reference=3.0,
+            reference_name="target; " + note,
+            better="lower",
+        ),
+    ]
+    for name in ("pivoted", "schur"):
+        diff = f"max |grad - grad_default| {np.max(np.abs(g[name] - g['default'])):.1e}"
+        rows += [
+            dict(
+                figure=f"drive: reverse-mode gradient, linear_solver={name!r} / the default forward run",
+                value=t["gradient_" + name] / t["forward_default"],
+                unit="x",
+                reference=3.0,
+                reference_name="target; " + diff,
+                better="lower",
+            ),
+            dict(
+                figure=f"drive: the same gradient / its own forward run ({name})",
+                value=t["gradient_" + name] / t["forward_" + name],
+                unit="x",
+                reference=3.0,
+                reference_name=f"{name} forward {ms[name]}",
+                better="lower",
+            ),
+        ]
+    return rows  # fmt: skip
 
 
 def run_gradient(task, max_iters):

@@ -1,13 +1,24 @@
-"""The Schur-complement saddle-point solve (`mechanics._linalg`) and the
-`linear_solver="schur"` option of the equations of motion."""
+"""The Schur-complement and the elementwise pivoted saddle-point solves
+(`mechanics._linalg`) and the `linear_solver="schur"` and `"pivoted"` options of the
+equations of motion."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 
 import jaxsnake as js
-from jaxsnake.mechanics._linalg import block_det, block_solve, schur_solve, solve_pivoted
+from jaxsnake.mechanics._linalg import (
+    block_det,
+    block_solve,
+    pivoted_det,
+    pivoted_lu,
+    pivoted_lu_solve,
+    pivoted_solve,
+    schur_solve,
+    solve_pivoted,
+)
 from jaxsnake.simulation import Dynamics, singularity_indicators, system_matrix
 
 
@@ -56,6 +67,33 @@ def test_pivoted_small_solve_needs_and_takes_a_row_swap():
     assert float(det) == pytest.approx(-6.0, abs=1e-14)
 
 
+def test_pivoted_lu_takes_lapacks_pivots_and_solves_both_ways():
+    """Oracle: LAPACK through SciPy and NumPy on random 7 × 7 matrices, one with a zero
+    leading entry and one with a zero leading 2 × 2 minor (where the unpivoted Schur
+    elimination fails): the same pivot rows and U as `scipy.linalg.lu_factor` (to
+    round-off), A⁻¹b, A⁻ᵀb and det A to 1e-12 relative."""
+    rng = np.random.default_rng(7)
+    cases = [rng.normal(size=(7, 7)) for _ in range(3)]
+    cases[1][0, 0] = 0.0
+    cases[2][:2, :2] = [[1.0, 2.0], [2.0, 4.0]]
+    solve, solve_t, factor = (
+        jax.jit(pivoted_solve),
+        jax.jit(lambda A, b: pivoted_lu_solve(pivoted_lu(A), b, True)),
+        jax.jit(pivoted_lu),
+    )
+    for A in cases:
+        b = rng.normal(size=7)
+        lu, piv = scipy.linalg.lu_factor(A)
+        rows, swaps, _, det = factor(A)
+        assert [j + int(np.argmax(np.asarray(s))) for j, s in enumerate(swaps)] == list(piv)
+        for j, row in enumerate(rows):
+            np.testing.assert_allclose(np.asarray(row), lu[j, j:], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(solve(A, b)), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(solve_t(A, b)), np.linalg.solve(A.T, b), rtol=1e-12, atol=1e-12)
+        assert float(det) == pytest.approx(np.linalg.det(A), rel=1e-12)
+        assert float(jax.jit(pivoted_det)(A)) == pytest.approx(np.linalg.det(A), rel=1e-12)
+
+
 def test_block_det_of_the_thesis_matrix():
     """Oracle: NumPy's det of (2.27) typed from the thesis at random (θ, φ), and the
     closed-form facts det = 6 at φ = 0 and det = 0 at φ = π/3 (where 4 m r² = 4 J₀
@@ -77,22 +115,25 @@ def test_block_det_of_the_thesis_matrix():
     # the event indicator (det K / Π‖Kᵢ‖) agrees between the two solvers
     q = jnp.array([0.0, 0.0, 0.4, 0.0, 0.7, 0.0, 0.0])
     lu = singularity_indicators(board, q, "lu")
-    schur = singularity_indicators(board, q, "schur")
-    np.testing.assert_allclose(np.asarray(schur), np.asarray(lu), rtol=1e-12)
+    for solver in ("schur", "pivoted"):
+        np.testing.assert_allclose(
+            np.asarray(singularity_indicators(board, q, solver)), np.asarray(lu), rtol=1e-12
+        )
 
 
 def _right_hand_sides(system, inputs, model, formulation, y):
     values = []
-    for solver in ("lu", "schur"):
+    for solver in ("lu", "schur", "pivoted"):
         dyn = Dynamics(model, formulation, solver)
         values.append(np.asarray(jax.jit(dyn)(0.7, y, (system, inputs, jnp.asarray(1.0)))))
     return values
 
 
-def test_schur_option_gives_the_lu_equations_of_motion():
+def test_schur_and_pivoted_options_give_the_lu_equations_of_motion():
     """Oracle: the default LU path. The right-hand sides of the extended model (free,
     with torques, with a prescribed shape; Lagrangian and Hamiltonian) and of the
-    nonholonomic model with a prescribed shape agree to 1e-12 at a random state."""
+    nonholonomic model with a prescribed shape agree to 1e-12 at a random state, with
+    `linear_solver="schur"` and with `"pivoted"`."""
     rng = np.random.default_rng(1)
     thesis = js.Snakeboard(js.SnakeboardParams.thesis())
     gait = js.drive_gait()
@@ -112,10 +153,11 @@ def test_schur_option_gives_the_lu_equations_of_motion():
         ),
     ]
     for system, inputs, model, formulation, y in cases:
-        lu, schur = _right_hand_sides(system, inputs, model, formulation, y)
-        np.testing.assert_allclose(
-            schur, lu, rtol=1e-12, atol=1e-12, err_msg=f"{model} {formulation} {inputs}"
-        )
+        lu, *others = _right_hand_sides(system, inputs, model, formulation, y)
+        for other in others:
+            np.testing.assert_allclose(
+                other, lu, rtol=1e-12, atol=1e-12, err_msg=f"{model} {formulation} {inputs}"
+            )
 
 
 def test_unknown_linear_solver_is_rejected():

@@ -44,7 +44,11 @@ def _snakeboard_solve(model, solve, reverse_rule):
     return fn
 
 
-SOLVES = {"lu": None, "schur": lambda K, rhs: mechanics.block_solve(K, rhs, 5)}
+SOLVES = {
+    "lu": None,
+    "schur": lambda K, rhs: mechanics.block_solve(K, rhs, 5),
+    "pivoted": mechanics.pivoted_solve,
+}
 INPUTS = (
     js.SnakeboardParams.thesis(),
     *STATE,
@@ -54,12 +58,14 @@ INPUTS = (
 )
 
 
-@pytest.mark.parametrize(("model", "solve"), [("shape", "schur"), ("shape", "lu"), ("extended", "schur")])
+@pytest.mark.parametrize(
+    ("model", "solve"), [("shape", "schur"), ("shape", "lu"), ("shape", "pivoted"), ("extended", "schur")]
+)
 def test_pullback_equals_autodiff_of_the_solve(model, solve):
-    """For a prescribed shape (the constraint forms and the rows Bᵀq̈ = s̈, with either
-    linear solve) and for L₁ with torques and no constraint forms (the closure case, whose
-    parameters reach the rule only by closure conversion): the pullbacks of three random
-    cotangents equal autodiff's."""
+    """For a prescribed shape (the constraint forms and the rows Bᵀq̈ = s̈, with each
+    linear solve; "pivoted" transposes its own elementwise factors) and for L₁ with torques
+    and no constraint forms (the closure case, whose parameters reach the rule only by
+    closure conversion): the pullbacks of three random cotangents equal autodiff's."""
     with_rule = _snakeboard_solve(model, SOLVES[solve], True)
     plain = _snakeboard_solve(model, SOLVES[solve], False)
 

@@ -45,6 +45,8 @@ from ._linalg import LINEAR_SOLVERS as LINEAR_SOLVERS
 from ._linalg import block_det as block_det
 from ._linalg import block_solve as block_solve
 from ._linalg import check_linear_solver as check_linear_solver
+from ._linalg import pivoted_det as pivoted_det
+from ._linalg import pivoted_solve as pivoted_solve
 from ._linalg import schur_solve as schur_solve
 from ._linalg import signed_hadamard_ratio as signed_hadamard_ratio
 from ._singular import ConstraintClasses as ConstraintClasses

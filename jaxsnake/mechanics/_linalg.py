@@ -19,9 +19,11 @@ m, m², m² m r², m²(m r² J₀ − J₀²)); then K is singular exactly where
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-LINEAR_SOLVERS = ("lu", "schur")
+LINEAR_SOLVERS = ("lu", "schur", "pivoted")
 """Linear solvers of the equations of motion: "lu" (`jnp.linalg.solve`, LAPACK LU with
-partial pivoting, the default) and "schur" (`schur_solve`, faster in batches)."""
+partial pivoting, the default), "schur" (`schur_solve`, faster in batches; needs the
+leading principal minors of M) and "pivoted" (`pivoted_solve`: LU with partial pivoting
+in elementwise operations, LAPACK's pivots without a LAPACK call; any nonsingular K)."""
 
 
 def check_linear_solver(name: str) -> str:
@@ -68,30 +70,94 @@ def solve_unpivoted(
     return jnp.stack(X), det
 
 
+def pivoted_lu(A: Float[Array, "k k"]) -> tuple:
+    """Gaussian elimination with partial pivoting (LAPACK's pivot, the first largest
+    |entry| of the column), unrolled into elementwise operations on the shrinking
+    trailing block: E_{k−1} P_{k−1} ⋯ E_0 P_0 A = U, with P_j the swap of rows j and
+    p_j ≥ j and E_j = I − f_j e_jᵀ.
+
+    **Returns:** `(rows, swaps, multipliers, det A)`, tuples over the steps j: `rows[j]`
+    the row j of U from column j on (k − j,), `swaps[j]` the 0/1 indicator of p_j among
+    the rows j.. (k − j,), `multipliers[j]` the entries j+1.. of f_j (k − j − 1,).
+    Selections and sums, no gather or scatter: a loop around the solve stays one XLA:CPU
+    kernel. A zero pivot (singular A) gives inf/NaN, as LAPACK's solve does."""
+    block = A
+    det = jnp.ones((), A.dtype)
+    rows, swaps, multipliers = [], [], []
+    for _ in range(A.shape[0]):
+        at_p = jnp.arange(block.shape[0]) == jnp.argmax(jnp.abs(block[:, 0]))
+        row_p = jnp.sum(jnp.where(at_p[:, None], block, 0.0), axis=0)
+        pivot = row_p[0]
+        det = det * jnp.where(at_p[0], pivot, -pivot)
+        rest = jnp.where(at_p[1:, None], block[0][None, :], block[1:])  # the rows after the swap
+        factors = rest[:, 0] / pivot
+        block = rest[:, 1:] - factors[:, None] * row_p[None, 1:]
+        rows.append(row_p)
+        swaps.append(at_p)
+        multipliers.append(factors)
+    return tuple(rows), tuple(swaps), tuple(multipliers), det
+
+
+def _swap_first(x, at_p):
+    """x with its first entry and entry p exchanged (`at_p` the 0/1 indicator of p)."""
+    x_p = jnp.sum(jnp.where(at_p, x, 0.0))
+    return jnp.where(jnp.arange(x.shape[0]) == 0, x_p, jnp.where(at_p, x[0], x))
+
+
+def pivoted_lu_solve(factors, b: Float[Array, " k"], transpose: bool = False) -> Float[Array, " k"]:
+    """A⁻¹b, or A⁻ᵀb with `transpose=True`, from `pivoted_lu(A)`: the row operations
+    E_j P_j on b then back substitution in U; for Aᵀ, forward substitution in Uᵀ then
+    the transposed row operations P_jᵀ E_jᵀ in reverse order."""
+    rows, swaps, multipliers, _ = factors
+    k = len(rows)
+    if transpose:
+        w = [None] * k
+        for i in range(k):  # Uᵀ w = b, with U[r, i] = rows[r][i − r]
+            s = b[i]
+            for r in range(i):
+                s = s - rows[r][i - r] * w[r]
+            w[i] = s / rows[i][0]
+        z = jnp.stack(w)
+        for j in reversed(range(k)):
+            tail = z[j:]
+            tail = jnp.concatenate([tail[:1] - jnp.sum(multipliers[j] * tail[1:]), tail[1:]])
+            z = jnp.concatenate([z[:j], _swap_first(tail, swaps[j])])
+        return z
+    y, tail = [], b
+    for j in range(k):
+        tail = _swap_first(tail, swaps[j])
+        y.append(tail[0])
+        tail = tail[1:] - multipliers[j] * tail[0]
+    x = [None] * k
+    for i in reversed(range(k)):  # U x = y
+        s = y[i]
+        for c in range(i + 1, k):
+            s = s - rows[i][c - i] * x[c]
+        x[i] = s / rows[i][0]
+    return jnp.stack(x)
+
+
 def solve_pivoted(
     A: Float[Array, "k k"], b: Float[Array, " k"]
 ) -> tuple[Float[Array, " k"], Float[Array, ""]]:
-    """(A⁻¹b, det A) by Gaussian elimination with partial pivoting (LAPACK's choice of
-    pivot: the first largest |entry|), unrolled; for small k."""
-    k = A.shape[0]
-    Ab = jnp.concatenate([A, b[:, None]], axis=1)
-    idx = jnp.arange(k)
-    det = jnp.ones((), A.dtype)
-    for j in range(k):
-        p = jnp.argmax(jnp.where(idx >= j, jnp.abs(Ab[:, j]), -1.0))
-        at_p, at_j = (idx == p)[:, None], (idx == j)[:, None]
-        row_p = jnp.sum(jnp.where(at_p, Ab, 0.0), axis=0)
-        Ab = jnp.where(at_j, row_p[None, :], jnp.where(at_p, Ab[j][None, :], Ab))
-        det = det * jnp.where(p == j, row_p[j], -row_p[j])
-        factors = jnp.where(idx > j, Ab[:, j] / row_p[j], 0.0)
-        Ab = Ab - factors[:, None] * row_p[None, :]
-    x = [None] * k
-    for i in reversed(range(k)):
-        s = Ab[i, k]
-        for j in range(i + 1, k):
-            s = s - Ab[i, j] * x[j]
-        x[i] = s / Ab[i, i]
-    return jnp.stack(x), det
+    """(A⁻¹b, det A) by Gaussian elimination with partial pivoting (`pivoted_lu`),
+    unrolled; for small k."""
+    factors = pivoted_lu(A)
+    return pivoted_lu_solve(factors, b), factors[3]
+
+
+def pivoted_solve(A: Float[Array, "k k"], b: Float[Array, " k"]) -> Float[Array, " k"]:
+    """A⁻¹b by `pivoted_lu`: Gaussian elimination with partial pivoting, for any
+    nonsingular A. A loop that calls it holds no LAPACK call (`jnp.linalg.solve` is one
+    per matrix), so XLA:CPU can compile the loop into one kernel, and the adjoint rule of
+    `lagrange_dalembert` transposes it with the same factors. No error on a singular A
+    (inf/NaN)."""
+    return pivoted_lu_solve(pivoted_lu(A), b)
+
+
+def pivoted_det(A: Float[Array, "k k"]) -> Float[Array, ""]:
+    """det A as the signed product of `pivoted_lu`'s pivots."""
+    return pivoted_lu(A)[3]
 
 
 def schur_solve(

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
 from ._constrained import constraint_drift, lagrange_dalembert_system
-from ._linalg import broadcast_matmul
+from ._linalg import broadcast_matmul, pivoted_lu, pivoted_lu_solve, pivoted_solve
 
 
 def lagrange_dalembert_with_pullback(
@@ -50,6 +50,10 @@ def _solve_fwd(perturbed, primal, check, solve):
         factors = jsl.lu_factor(K)
         sol = jsl.lu_solve(factors, r)
         return sol, (factors, sol)
+    if solve is pivoted_solve:  # likewise its elementwise factors
+        factors = pivoted_lu(K)
+        sol = pivoted_lu_solve(factors, r)
+        return sol, (factors, sol)
     sol = solve(K, r)
     return sol, (K, sol)
 
@@ -58,7 +62,12 @@ def _solve_fwd(perturbed, primal, check, solve):
 def _solve_bwd(residuals, cotangent, perturbed, primal, check, solve):
     del perturbed
     matrix, sol = residuals
-    z = jsl.lu_solve(matrix, cotangent, trans=1) if solve is None else solve(matrix.T, cotangent)
+    if solve is None:
+        z = jsl.lu_solve(matrix, cotangent, trans=1)
+    elif solve is pivoted_solve:
+        z = pivoted_lu_solve(matrix, cotangent, transpose=True)
+    else:
+        z = solve(matrix.T, cotangent)
     return eqx.filter_grad(_adjoint_residual)(primal, jax.lax.stop_gradient(z), jax.lax.stop_gradient(sol))
 
 

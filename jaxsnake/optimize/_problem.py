@@ -38,15 +38,20 @@ class GaitProblem(eqx.Module):
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters);
     - `linear_solver`: the saddle-point solve of each right-hand side, as for `simulate`:
-      "lu" (LAPACK, the default) or "schur" (plain jnp operations). On a CPU with loop
-      kernels (`jaxsnake.loop_kernels()`) "schur" leaves no LAPACK call in the
-      integration loop, which XLA:CPU then compiles into one kernel: the drive task's
-      forward run took 0.34 ms instead of 1.96 ms (2026-12-15). Its reverse-mode gradient
-      differentiates the saddle-point solve by the solve's adjoint
-      (`mechanics.lagrange_dalembert(reverse_rule=True)`), not by autodiff of the Schur
-      arithmetic: on 2026-12-21 it took 3.07–3.10× its own forward run (4.2–4.5× before)
-      and 0.71–0.75× the LU forward run, the two gradients 8.5e-14 apart; it compiled in
-      31–33 s against 21 s for LU's (39–41 s before the rule; a slow hour).
+      "lu" (LAPACK, the default), "pivoted" (LU with partial pivoting in elementwise
+      operations, `mechanics.pivoted_solve`: LAPACK's pivots, any nonsingular matrix) or
+      "schur" (the Schur complement; needs non-vanishing leading principal minors of the
+      mass matrix, true for every positive definite kinetic energy). "pivoted" and
+      "schur" leave no LAPACK call in the integration loop, which XLA:CPU then compiles
+      into one kernel (`jaxsnake.loop_kernels()`), and in reverse mode they differentiate
+      the saddle-point solve by its adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`;
+      "pivoted" transposes its own factors), not by autodiff of the arithmetic. The
+      drive task on 2026-12-24 (one process, interleaved): forward 0.68 ms with "pivoted",
+      0.35 ms with "schur", 1.5–1.6 ms with "lu"; a reverse-mode gradient 2.6× its own
+      forward run with "pivoted" (1.1× the "lu" forward), 2.9–3.5× with "schur", 3.8–5.6×
+      with "lu". Their first gradient call compiles longer (12 s with "pivoted", 10–12 s
+      with "schur", 6.6–6.9 s with "lu"), so "lu" stays the default: "pivoted" pays off
+      after about 1,200 gradient evaluations of that task.
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.

@@ -59,8 +59,8 @@ class Dynamics(eqx.Module):
     """The ODE vector field y' = f(t, y, args) with args = (system, control, α).
 
     Only static metadata lives here, so equal configurations share one compilation.
-    `linear_solver` ("lu" or "schur", see `mechanics._linalg`) picks how the mass or
-    saddle-point matrix is solved; `scalarize` evaluates f as the scalar program of its
+    `linear_solver` ("lu", "schur" or "pivoted", see `mechanics._linalg`) picks how the
+    mass or saddle-point matrix is solved; `scalarize` evaluates f as the scalar program of its
     entries (`scalarize`: the same values to round-off, the structural zeros folded).
     `reverse_rule` differentiates the Lagrange–d'Alembert solve in reverse mode by its
     adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`), not by autodiff of its
@@ -80,6 +80,8 @@ class Dynamics(eqx.Module):
         shapes do not act on λ), which "schur" exploits."""
         if self.linear_solver == "lu":
             return None
+        if self.linear_solver == "pivoted":
+            return mechanics.pivoted_solve
         n = num_coordinates(system)
         return lambda K, rhs: mechanics.block_solve(K, rhs, n)
 
@@ -154,7 +156,8 @@ def singularity_indicators(system: AbstractSystem, q, linear_solver: str = "lu",
     simple zeros of det K (φ = ±60° for the thesis snakeboard (2.25)). The rank
     indicator is the system's `constraint_rank_indicator(q)` (the snakeboard: cos φ,
     which changes sign through the rank loss). `linear_solver="schur"` computes det K
-    by the Schur complement (`mechanics.block_det`) instead of an LU factorisation;
+    by the Schur complement (`mechanics.block_det`) and "pivoted" by the elementwise
+    elimination (`mechanics.pivoted_det`) instead of LAPACK's LU factorisation;
     `scalarize` evaluates them as a scalar program (`scalarize`).
     """
     # every argument positional: the jit's cache keys a defaulted argument apart from a
@@ -171,6 +174,8 @@ def _singularity_indicators(system: AbstractSystem, q, linear_solver: str, scala
     K = system_matrix(system, q)
     if linear_solver == "schur":
         return rank, mechanics.block_det(K, n) / jnp.prod(jnp.linalg.norm(K, axis=-1))
+    if linear_solver == "pivoted":
+        return rank, mechanics.pivoted_det(K) / jnp.prod(jnp.linalg.norm(K, axis=-1))
     return rank, mechanics.signed_hadamard_ratio(K)
 
 

@@ -84,9 +84,14 @@ class SimulationOptions(eqx.Module):
     - `stop_at_singularity`: stop, by a diffrax event located by bisection, where the
       constraints lose rank or the system matrix (2.27) becomes singular.
     - `stabilization`: Baumgarte α ≥ 0 [1/s] of the nonholonomic model.
-    - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`) or `"schur"` (the
+    - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`), `"schur"` (the
       saddle-point matrices by the Schur complement in elementwise operations, several
-      times faster in a batch on CPU; needs non-vanishing leading principal minors of M).
+      times faster in a batch on CPU; needs non-vanishing leading principal minors of M)
+      or `"pivoted"` (LU with partial pivoting in elementwise operations,
+      `mechanics.pivoted_solve`: LAPACK's pivots, any nonsingular matrix; no LAPACK call
+      in the loop, so that XLA:CPU compiles it into one kernel). With `"schur"` or `"pivoted"` the
+      checkpointed adjoint differentiates the solve by its adjoint rule; another adjoint
+      differentiates their arithmetic, which for `"pivoted"` is slow (its row selections).
     - `scalarize`: evaluate the right-hand side and the singularity indicators as the
       scalar programs of their entries (`jaxsnake.scalarize`): the same values to
       round-off, with the structural zeros of the mass matrix folded at trace time: about

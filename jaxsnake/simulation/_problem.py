@@ -43,12 +43,13 @@ def control_argument(control, inputs):
 def reverse_rule(options: SimulationOptions) -> bool:
     """Whether the right-hand side differentiates its solve by the adjoint rule
     (`Dynamics.reverse_rule`): under the checkpointed adjoint, which admits no forward
-    mode anyway, with the Schur solve (whose autodiff pullback it makes 3.3× cheaper for
-    the thesis board; with LU it gained nothing: the LAPACK calls dominate), and not on
-    the scalar program, which `scalarize` builds by reading the jaxpr."""
+    mode anyway, with the Schur or the pivoted elementwise solve (the Schur solve's
+    autodiff pullback it makes 3.3× cheaper for the thesis board; with LAPACK's LU it
+    gained nothing: the LAPACK calls dominate), and not on the scalar program, which
+    `scalarize` builds by reading the jaxpr."""
     return (
         isinstance(options.adjoint, diffrax.RecursiveCheckpointAdjoint)
-        and options.linear_solver == "schur"
+        and options.linear_solver in ("schur", "pivoted")
         and not options.scalarize
     )
 
