@@ -14,6 +14,10 @@ operations that vectorise across a batch and fuse. Everything is differentiable.
 Requirement: the leading principal minors of M must not vanish (true for every positive
 definite kinetic energy, and for the thesis's indefinite (2.25), whose minors are
 m, m², m² m r², m²(m r² J₀ − J₀²)); then K is singular exactly where S is.
+
+Without that requirement, `pivoted_lu` factors any nonsingular matrix by LU with
+partial pivoting, unrolled the same way (`linear_solver="pivoted"`), and
+`pivoted_lu_solve` solves with it and with its transpose.
 """
 
 import jax.numpy as jnp
