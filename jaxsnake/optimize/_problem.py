@@ -46,12 +46,13 @@ class GaitProblem(eqx.Module):
       into one kernel (`jaxsnake.loop_kernels()`), and in reverse mode they differentiate
       the saddle-point solve by its adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`;
       "pivoted" transposes its own factors), not by autodiff of the arithmetic. The
-      drive task on 2026-12-24 (one process, interleaved): forward 0.68 ms with "pivoted",
-      0.35 ms with "schur", 1.5–1.6 ms with "lu"; a reverse-mode gradient 2.6× its own
-      forward run with "pivoted" (1.1× the "lu" forward), 2.9–3.5× with "schur", 3.8–5.6×
-      with "lu". Their first gradient call compiles longer (12 s with "pivoted", 10–12 s
-      with "schur", 6.6–6.9 s with "lu"), so "lu" stays the default: "pivoted" pays off
-      after about 1,200 gradient evaluations of that task.
+      drive task on 2026-12-24 (`bench_optimize.py --gradients-only`, three runs): forward
+      0.82–1.19 ms with "pivoted", 0.43–0.61 ms with "schur", 1.9–3.1 ms with "lu"; a
+      reverse-mode gradient 2.5–3.0× its own forward run with "pivoted" (1.0–1.3× the
+      "lu" forward), 3.0–3.2× with "schur" (0.6–0.7×), 3.8–5.7× with "lu". Their first
+      gradient call compiles longer (12 s with "pivoted", 10–12 s with "schur", 6.6–6.9 s
+      with "lu"), so "lu" stays the default: "pivoted" pays off after about 1,200
+      gradient evaluations of that task.
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.
