@@ -132,6 +132,11 @@ def reverse_gradient_rows(problem) -> list[dict]:
         default=problem,
         pivoted=dataclasses.replace(problem, linear_solver="pivoted"),
         schur=dataclasses.replace(problem, linear_solver="schur"),
+        # the same tableau with the stages in a fixed-count loop: its backward pass stores
+        # the stages' residuals instead of replaying diffrax's checkpointed stage loop
+        pivoted_looped=dataclasses.replace(
+            problem, linear_solver="pivoted", solver=js.LoopedRungeKutta(problem.solver)
+        ),
     )
 
     def x_final(p):
@@ -158,11 +163,12 @@ def reverse_gradient_rows(problem) -> list[dict]:
             better="lower",
         ),
     ]
-    for name in ("pivoted", "schur"):
+    for name in ("pivoted", "schur", "pivoted_looped"):
         diff = f"max |grad - grad_default| {np.max(np.abs(g[name] - g['default'])):.1e}"
+        label = "'pivoted', LoopedRungeKutta" if name == "pivoted_looped" else repr(name)
         rows += [
             dict(
-                figure=f"drive: reverse-mode gradient, linear_solver={name!r} / the default forward run",
+                figure=f"drive: reverse-mode gradient, linear_solver={label} / the default forward run",
                 value=t["gradient_" + name] / t["forward_default"],
                 unit="x",
                 reference=3.0,

@@ -46,10 +46,12 @@ class GaitProblem(eqx.Module):
       into one kernel (`jaxsnake.loop_kernels()`), and in reverse mode they differentiate
       the saddle-point solve by its adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`;
       "pivoted" transposes its own factors), not by autodiff of the arithmetic. The
-      drive task on 2026-12-24 (`bench_optimize.py --gradients-only`, three runs): forward
-      0.82–1.19 ms with "pivoted", 0.43–0.61 ms with "schur", 1.9–3.1 ms with "lu"; a
-      reverse-mode gradient 2.5–3.0× its own forward run with "pivoted" (1.0–1.3× the
-      "lu" forward), 3.0–3.2× with "schur" (0.6–0.7×), 3.8–5.7× with "lu". Their first
+      drive task on 2026-12-24 (`bench_optimize.py --gradients-only`, five runs): forward
+      0.79–1.19 ms with "pivoted", 0.41–0.61 ms with "schur", 1.9–3.1 ms with "lu"; a
+      reverse-mode gradient 2.5–3.1× its own forward run with "pivoted" (1.0–1.3× the
+      "lu" forward; 2.4–2.7× with `solver=jaxsnake.LoopedRungeKutta(diffrax.Tsit5())`,
+      whose backward pass does not replay diffrax's stage loop), 2.8–3.3× with "schur"
+      (0.6–0.7×), 3.8–5.7× with "lu". Their first
       gradient call compiles longer (12 s with "pivoted", 10–12 s with "schur", 6.6–6.9 s
       with "lu"), so "lu" stays the default: "pivoted" pays off after about 1,200
       gradient evaluations of that task.
