@@ -156,7 +156,7 @@ def pivoted_solve(A: Float[Array, "k k"], b: Float[Array, " k"]) -> Float[Array,
     per matrix), so XLA:CPU can compile the loop into one kernel, and the adjoint rule of
     `lagrange_dalembert` transposes it with the same factors. No error on a singular A
     (inf/NaN)."""
-    return pivoted_lu_solve(pivoted_lu(A), b)
+    return solve_pivoted(A, b)[0]
 
 
 def pivoted_det(A: Float[Array, "k k"]) -> Float[Array, ""]:

@@ -172,11 +172,10 @@ def _singularity_indicators(system: AbstractSystem, q, linear_solver: str, scala
     n = num_coordinates(system)
     rank = system.constraint_rank_indicator(q[:n])
     K = system_matrix(system, q)
-    if linear_solver == "schur":
-        return rank, mechanics.block_det(K, n) / jnp.prod(jnp.linalg.norm(K, axis=-1))
-    if linear_solver == "pivoted":
-        return rank, mechanics.pivoted_det(K) / jnp.prod(jnp.linalg.norm(K, axis=-1))
-    return rank, mechanics.signed_hadamard_ratio(K)
+    if linear_solver == "lu":
+        return rank, mechanics.signed_hadamard_ratio(K)
+    det = mechanics.block_det(K, n) if linear_solver == "schur" else mechanics.pivoted_det(K)
+    return rank, det / jnp.prod(jnp.linalg.norm(K, axis=-1))
 
 
 def without_gradient(tree):
