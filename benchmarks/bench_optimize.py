@@ -32,6 +32,7 @@ import sys
 import time
 from pathlib import Path
 
+import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -125,18 +126,21 @@ def gradient_cost(task):
 def reverse_gradient_rows(problem) -> list[dict]:
     """Issue 10 §3: one reverse-mode gradient of the drive task (x(4π) by
     `jax.value_and_grad`, 3 gait parameters) against a forward run with the default
-    settings (LAPACK's LU), interleaved in one process; and the same with
-    `linear_solver="pivoted"` and `"schur"`, whose integration loops XLA:CPU compiles into
-    one kernel under loop kernels and whose reverse mode is the solve's adjoint rule."""
+    settings (LAPACK's LU, `LoopedRungeKutta(Tsit5())`), interleaved in one process; and
+    the same with diffrax's own `Tsit5()` (the default until 2026-12-24, whose backward
+    pass replays its checkpointed stage loop), and with `linear_solver="pivoted"` and
+    `"schur"`, whose integration loops XLA:CPU compiles into one kernel under loop kernels
+    and whose reverse mode is the solve's adjoint rule."""
     variants = dict(
         default=problem,
+        stock=dataclasses.replace(problem, solver=diffrax.Tsit5()),
         pivoted=dataclasses.replace(problem, linear_solver="pivoted"),
         schur=dataclasses.replace(problem, linear_solver="schur"),
-        # the same tableau with the stages in a fixed-count loop: its backward pass stores
-        # the stages' residuals instead of replaying diffrax's checkpointed stage loop
-        pivoted_looped=dataclasses.replace(
-            problem, linear_solver="pivoted", solver=js.LoopedRungeKutta(problem.solver)
-        ),
+    )
+    labels = dict(
+        stock="solver=diffrax.Tsit5() (the former default)",
+        pivoted="linear_solver='pivoted'",
+        schur="linear_solver='schur'",
     )
 
     def x_final(p):
@@ -151,7 +155,8 @@ def reverse_gradient_rows(problem) -> list[dict]:
     g = {name: np.asarray(fns["gradient_" + name](a)[1]) for name in variants}
     ms = {name: f"{1e3 * t['forward_' + name]:.2f} ms" for name in variants}
     note = (
-        f"forward {ms['default']}, linear_solver={problem.linear_solver!r}; loop kernels {js.loop_kernels()}"
+        f"forward {ms['default']}, linear_solver={problem.linear_solver!r}, "
+        f"{type(problem.solver).__name__}; loop kernels {js.loop_kernels()}"
     )
     rows = [
         dict(
@@ -163,12 +168,11 @@ def reverse_gradient_rows(problem) -> list[dict]:
             better="lower",
         ),
     ]
-    for name in ("pivoted", "schur", "pivoted_looped"):
+    for name, label in labels.items():
         diff = f"max |grad - grad_default| {np.max(np.abs(g[name] - g['default'])):.1e}"
-        label = "'pivoted', LoopedRungeKutta" if name == "pivoted_looped" else repr(name)
         rows += [
             dict(
-                figure=f"drive: reverse-mode gradient, linear_solver={label} / the default forward run",
+                figure=f"drive: reverse-mode gradient, {label} / the default forward run",
                 value=t["gradient_" + name] / t["forward_default"],
                 unit="x",
                 reference=3.0,

@@ -237,26 +237,37 @@ def test_step_limit_gives_finite_masked_loss_and_gradient():
 
 @pytest.mark.parametrize("method", ["Tsit5", "Dopri8"])
 def test_unrolled_runge_kutta_reproduces_the_diffrax_solver(method):
-    """`UnrolledRungeKutta(method)` (the cheaper gradient of `GaitProblem(solver=...)`) only reorganises
-    the computation of diffrax's solver: same tableau, error estimate and dense output.
-    Oracle: diffrax's own `method` on the same problem: the same number of accepted steps,
-    outputs and final state to round-off (1e-12), and for Tsit5 (FSAL; Dopri8 covers the
-    non-FSAL path) the same reverse-mode gradient to 1e-9."""
+    """`UnrolledRungeKutta(method)` (the cheaper gradient of `GaitProblem(solver=...)`) and
+    `GaitProblem`'s default `LoopedRungeKutta(Tsit5())` only reorganise the computation of
+    diffrax's solver: same tableau, error estimate and dense output. Oracle: diffrax's own
+    `method` on the same problem: the same number of accepted steps, outputs and final state
+    to round-off (1e-12), and for Tsit5 (FSAL; Dopri8 covers the non-FSAL path) the same
+    reverse-mode gradient to 1e-9."""
     problem, gait, params, q0, qdot0 = _nonholonomic_shape_case()
+    assert problem.solver == js.LoopedRungeKutta(diffrax.Tsit5())
     stock = diffrax.Tsit5() if method == "Tsit5" else diffrax.Dopri8()
-    unrolled = dataclasses.replace(problem, solver=UnrolledRungeKutta(stock))
     reference = dataclasses.replace(problem, solver=stock)
+    candidates = [dataclasses.replace(problem, solver=UnrolledRungeKutta(stock))]
     objective = _objective(False)
     x = (gait, params, q0, qdot0)
     if method == "Tsit5":
-        (value, traj), grad = _evaluate(unrolled, objective, x)
+        candidates.append(problem)  # its gradient is compiled for the finite-difference case too
         (value_ref, traj_ref), grad_ref = _evaluate(reference, objective, x)
-        np.testing.assert_allclose(float(value), float(value_ref), rtol=1e-12)
-        np.testing.assert_allclose(ravel_pytree(grad)[0], ravel_pytree(grad_ref)[0], rtol=1e-9, atol=1e-12)
+        results = []
+        for candidate in candidates:
+            (value, traj), grad = _evaluate(candidate, objective, x)
+            np.testing.assert_allclose(float(value), float(value_ref), rtol=1e-12)
+            flat, flat_ref = ravel_pytree(grad)[0], ravel_pytree(grad_ref)[0]
+            np.testing.assert_allclose(flat, flat_ref, rtol=1e-9, atol=1e-12)
+            results.append(traj)
     else:
         run = eqx.filter_jit(lambda p, g: p.simulate(g))
-        traj, traj_ref = run(unrolled, gait), run(reference, gait)
-    assert traj.status_name == traj_ref.status_name == "success"
-    assert int(traj.num_steps) == int(traj_ref.num_steps)
-    np.testing.assert_allclose(np.asarray(traj.q), np.asarray(traj_ref.q), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(traj.q_final), np.asarray(traj_ref.q_final), rtol=1e-12, atol=1e-12)
+        traj_ref = run(reference, gait)
+        results = [run(candidate, gait) for candidate in candidates]
+    for traj in results:
+        assert traj.status_name == traj_ref.status_name == "success"
+        assert int(traj.num_steps) == int(traj_ref.num_steps)
+        np.testing.assert_allclose(np.asarray(traj.q), np.asarray(traj_ref.q), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            np.asarray(traj.q_final), np.asarray(traj_ref.q_final), rtol=1e-12, atol=1e-12
+        )

@@ -8,7 +8,14 @@ from jaxtyping import Array, Float
 
 from ..inputs import AbstractSignal, PrescribedShape, Torque
 from ..mechanics import as_float, check_linear_solver, is_concrete
-from ..simulation import Trajectory, check_times, default_output_times, runtime_checks_off, simulate
+from ..simulation import (
+    LoopedRungeKutta,
+    Trajectory,
+    check_times,
+    default_output_times,
+    runtime_checks_off,
+    simulate,
+)
 from ..systems import AbstractSystem, as_system
 
 CONTROL_KINDS = ("shape", "torque")
@@ -30,10 +37,15 @@ class GaitProblem(eqx.Module):
       `Torque`); `inputs=` is its deprecated former name;
     - `rtol`, `atol`, `max_steps`: integration settings (`max_steps` bounds the
       checkpointed adjoint's memory);
-    - `solver`: a diffrax solver, default `diffrax.Tsit5()`. `jaxsnake.UnrolledRungeKutta()`
-      (the same method with its stages unrolled) makes each reverse-mode gradient about a
-      third cheaper (gradient/forward 3.0–4.1× instead of 5.1–5.8×) for a compile 1.7× as long
-      (17 s instead of 10 s here): worth it for long optimisations;
+    - `solver`: a diffrax solver, default `jaxsnake.LoopedRungeKutta(diffrax.Tsit5())`:
+      Tsit5's tableau, steps, error estimate and dense output (the same solution as
+      `diffrax.Tsit5()` to round-off) with its stages in a loop of fixed trip count, whose
+      backward pass keeps the stages' residuals where diffrax's checkpointed stage loop
+      replays them. The drive task's reverse-mode gradient costs 3.5–4.4× its forward run
+      with it against 3.9–5.5× with `diffrax.Tsit5()` (2026-12-24, `bench_optimize.py
+      --gradients-only`, two runs), the forward run and the compile unchanged.
+      `jaxsnake.UnrolledRungeKutta()` (the stages unrolled) makes the gradient cheaper
+      still for a compile 1.7× as long;
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters);
@@ -121,7 +133,7 @@ class GaitProblem(eqx.Module):
         self.atol = float(atol)
         self.max_steps = int(max_steps)
         self.mode = mode
-        self.solver = diffrax.Tsit5() if solver is None else solver
+        self.solver = LoopedRungeKutta(diffrax.Tsit5()) if solver is None else solver
         self.linear_solver = check_linear_solver(linear_solver)
 
     @property
