@@ -301,6 +301,27 @@ def test_a_gait_problem_taken_by_the_callers_jit_simulates_without_host_callback
         problem(jnp.array([0.0, 0.5, 0.25]))
 
 
+def test_a_gradient_of_a_gait_problem_has_no_host_callbacks():
+    """Oracle: the lowered program's text (2 host callbacks until 2026-12-24). The caller's
+    `jax.jit(jax.value_and_grad(...))` of `GaitProblem.simulate` differentiates the
+    singularity event's stop time by `with_stop_time_derivative`, not by optimistix's
+    implicit adjoint, whose lineax solve kept a host-callback check (traced when the
+    program is lowered) and with it the gradient out of JAX's cache."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxsnake as js
+
+    p = js.GaitProblem(
+        js.RollingDisk(), jnp.zeros(4), jnp.zeros(4), t1=1.0, ts=jnp.linspace(0.0, 1.0, 5), control="torque"
+    )
+
+    def loss(a):
+        return p.simulate(js.ConstantSignal(jnp.array([0.0, a]))).q_final[0]
+
+    assert _host_callbacks(jax.jit(jax.value_and_grad(loss)).lower(0.3)) == 0
+
+
 def test_a_solve_traced_with_the_checks_off_is_not_reused_where_they_are_needed():
     """Oracle: diffrax's own check that `saveat.ts` increase, which runs inside the solve
     when the times are traced. An optimiser traces its step with equinox's checks off

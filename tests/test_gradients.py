@@ -164,7 +164,8 @@ def test_forward_mode_matches_finite_differences(linear_solver):
     """Forward mode (`jax.jacfwd` through `diffrax.ForwardMode`), the cheaper route for few
     parameters, on the gait's six parameters of the nonholonomic shape case, with either
     saddle-point solve (`GaitProblem(linear_solver=)`; "schur" leaves no LAPACK call in the
-    loop). Oracle: central finite differences, relative error ≤ 1e-5."""
+    loop), and again at a gait whose trajectory stops at a singular configuration.
+    Oracle: central finite differences, relative error ≤ 1e-5."""
     problem, gait, _, _, _ = _nonholonomic_shape_case()
     forward = GaitProblem(
         problem.system,
@@ -185,9 +186,15 @@ def test_forward_mode_matches_finite_differences(linear_solver):
     def loss(v):
         return objective(forward.simulate(unravel(v)))
 
-    jac = jax.jit(jax.jacfwd(loss))(flat)
+    jacobian = jax.jit(jax.jacfwd(loss))
     fd = central_differences(lambda g: loss(ravel_pytree(g)[0]), gait)
-    _assert_close(jac, fd)
+    _assert_close(jacobian(flat), fd)
+    # The same compiled programs where the trajectory stops at the rank loss φ = π/2: the
+    # stop time's derivative (forward mode through `with_stop_time_derivative`) is in both.
+    stopping = js.SinusoidalGait([1.2, 2.0], [1.1, 0.9], [0.2, 0.7])
+    assert forward.simulate(stopping).status_name == "constraint_rank_loss"
+    fd = central_differences(lambda g: loss(ravel_pytree(g)[0]), stopping)
+    _assert_close(jacobian(ravel_pytree(stopping)[0]), fd)
 
 
 def test_singular_stop_gives_finite_masked_loss_and_gradient():
@@ -196,7 +203,11 @@ def test_singular_stop_gives_finite_masked_loss_and_gradient():
     only q_final, valid rows and t_stop: finite, with finite gradients. Oracles: the stop
     time against the closed-form crossing (2 sin(0.9 t + 0.7) = π/2 ⇒ t = (asin(π/4) − 0.7)/0.9;
     the stop comes up to ~1e-4 s early, where the doubly vanishing det K meets its margin),
-    and the early-stop penalty (t1 − t_stop)/t1 against it."""
+    the early-stop penalty (t1 − t_stop)/t1 against it, and the gradient with respect to the
+    gait, which carries the stop time's derivative (dt*/dδ_φ = −1/ω_φ through the penalty),
+    against central finite differences (relative error ≤ 1e-5). (With respect to the initial
+    velocities the two differ by 2% here: at φ → π/2 the board's ẋ, ẏ grow like 1/cos φ, and
+    the sensitivity of the state near the stop is not resolved to that precision.)"""
     problem, _, params, q0, qdot0 = _nonholonomic_shape_case()
     gait = js.SinusoidalGait([1.2, 2.0], [1.1, 0.9], [0.2, 0.7])
     objective = _objective(False)
@@ -209,6 +220,9 @@ def test_singular_stop_gives_finite_masked_loss_and_gradient():
     flat, _ = ravel_pytree(grad)
     assert np.isfinite(float(value)) and np.all(np.isfinite(np.asarray(flat)))
     np.testing.assert_allclose(float(EarlyStopPenalty()(traj)), (2.0 - t_cross) / 2.0, atol=1e-4)
+    value_of_gait = _value(problem, objective)
+    fd = central_differences(lambda g: value_of_gait((g, params, q0, qdot0)), gait)
+    _assert_close(ravel_pytree(grad[0])[0], fd)
 
 
 def test_step_limit_gives_finite_masked_loss_and_gradient():

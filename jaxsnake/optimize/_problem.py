@@ -215,8 +215,8 @@ def compiled_step_checks_off(problem: GaitProblem | None):
     holds host callbacks and JAX never caches it, so every process compiled each
     optimisation again.
 
-    Left out with them besides the time checks: lineax's check on the 1×1 solve in the
-    implicit derivative of the event time (traced when the step is lowered), which fails
-    only where a trajectory meets the singular set tangentially. There the gradient is not
-    finite, and the optimisers stop on it as on any non-finite gradient."""
+    The event time's derivative holds no check (`simulation._events.with_stop_time_derivative`,
+    no lineax solve since 2026-12-24): where a trajectory meets the singular set
+    tangentially it divides by zero, the gradient is not finite, and the optimisers stop
+    on it as on any non-finite gradient."""
     return runtime_checks_off(checked_times(problem))

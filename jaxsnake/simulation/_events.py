@@ -5,13 +5,19 @@ constraint one-forms lose rank or the system matrix K(q) (for L₁ the aᵢⱼ o
 becomes singular (`singularity_indicators`). Both the single run (`diffeqsolve`) and the
 lane pool of a batch report how they ended as an end code, which `status` turns into the
 `Trajectory.status` of `STATUS_NAMES`.
+
+The derivative of the stop time is not left to the root find: its condition reads the
+state and the system without gradient, and `with_stop_time_derivative` puts dt* on the
+last save by the implicit function theorem (`diffrax`'s root find would differentiate it
+by optimistix's implicit adjoint, through lineax and a host callback).
 """
 
 import diffrax
+import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from ._dynamics import singularity_indicators
+from ._dynamics import singularity_indicators, without_gradient
 
 # Where |indicator| (see `singularity_indicators`) falls below these, a configuration
 # counts as singular; integration stops there, just short of the singular set.
@@ -52,12 +58,63 @@ def singularity_condition(system, y, N: int, signs, linear_solver: str = "lu", s
 
 def singularity_event(N: int, signs, linear_solver: str = "lu", scalarize: bool = False) -> diffrax.Event:
     """The diffrax event that stops at the singular sets; its condition reads the system
-    from `args[0]`."""
+    from `args[0]`, both without gradient: the stop time's derivative is
+    `with_stop_time_derivative`'s."""
 
     def condition(t, y, args, **kwargs):
-        return singularity_condition(args[0], y, N, signs, linear_solver, scalarize)
+        return singularity_condition(*without_gradient((args[0], y)), N, signs, linear_solver, scalarize)
 
     return diffrax.Event(condition, root_finder=SINGULARITY_ROOT_FINDER)
+
+
+def with_stop_time_derivative(
+    dynamics, args, saved_ts, saved_ys, code, N: int, signs, linear_solver: str, scalarize: bool
+):
+    """`(saved_ts, saved_ys)` of `SaveAt(ts=ts, t1=True)`, unchanged, whose derivative
+    carries the stop time's where the run ended at the singularity event.
+
+    At the stop the condition c(θ, y(t*; θ)) = 0 (`singularity_condition`; θ the system's
+    parameters and whatever y depends on), so by the implicit function theorem
+
+        dt* = −dc / (∇_y c · f(t*, y*)),   dy(t*) = ∂y/∂θ|_t dθ + f(t*, y*) dt*,
+
+    with dc the derivative of c at fixed t and f the vector field. The save at t* carries
+    ∂y/∂θ|_t (diffrax interpolates there at the root find's time, which has no derivative:
+    `singularity_event`); the derivative rule (`jax.custom_jvp`, so the forward program
+    holds none of it) adds the dt* terms to the last save. Elsewhere nothing changes. Where
+    the trajectory meets the singular set tangentially (∇_y c · f = 0) the derivative is
+    not finite.
+
+    **Arguments:** `dynamics` the vector field f(t, y, args); `args` its arguments (the
+    system first); `saved_ts` (T + 1,), `saved_ys` (T + 1, D); `code` the end code; `N`,
+    `signs`, `linear_solver`, `scalarize` as for `singularity_condition`.
+    """
+
+    def condition(system, y, signs_):
+        return singularity_condition(system, y, N, signs_, linear_solver, scalarize)
+
+    @jax.custom_jvp
+    def saves(ts, ys, code_, signs_, args_):
+        return ts, ys
+
+    @saves.defjvp
+    def saves_jvp(primals, tangents):
+        ts, ys, code_, signs_, args_ = primals
+        dts, dys, _, _, dargs = tangents
+        last = jnp.sum(jnp.isfinite(ts)) - 1
+        at_last = jnp.arange(ts.shape[0]) == last
+        t_stop, y_stop = ts[last], ys[last]
+        _, dc = jax.jvp(lambda s, y: condition(s, y, signs_), (args_[0], y_stop), (dargs[0], dys[last]))
+        velocity = dynamics(t_stop, y_stop, args_)
+        _, rate = jax.jvp(lambda y: condition(args_[0], y, signs_), (y_stop,), (velocity,))
+        stopped = code_ == ENDED_AT_EVENT
+        dt = jnp.where(stopped, -dc / jnp.where(stopped, rate, 1.0), 0.0)
+        return (ts, ys), (
+            dts + jnp.where(at_last, dt, 0.0),
+            dys + jnp.where(at_last[:, None], velocity[None, :] * dt, 0.0),
+        )
+
+    return saves(saved_ts, saved_ys, code, signs, args)
 
 
 def status(code, rank_margin, matrix_margin):

@@ -7,7 +7,7 @@ import equinox as eqx
 
 from .._programs import cached_program
 from ..inputs import AbstractInput
-from ._events import end_code, singularity_event
+from ._events import end_code, singularity_event, with_stop_time_derivative
 from ._options import SimulationOptions, checks_key, runtime_checks_off
 from ._problem import (
     SimulationProblem,
@@ -138,7 +138,13 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
             throw=False,
             progress_meter=o.progress_meter,
         )
-    return assemble_trajectory(problem, sol.ts, sol.ys, end_code(sol.result), sol.stats["num_accepted_steps"])
+    code = end_code(sol.result)
+    ts, ys = sol.ts, sol.ys
+    if event is not None:
+        ts, ys = with_stop_time_derivative(
+            dynamics, args, ts, ys, code, problem.dimension, problem.signs, o.linear_solver, o.scalarize
+        )
+    return assemble_trajectory(problem, ts, ys, code, sol.stats["num_accepted_steps"])
 
 
 def with_options_signature(fn):
