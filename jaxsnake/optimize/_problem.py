@@ -57,13 +57,12 @@ class GaitProblem(eqx.Module):
       "schur" leave no LAPACK call in the integration loop, which XLA:CPU then compiles
       into one kernel (`jaxsnake.loop_kernels()`), and in reverse mode they differentiate
       the saddle-point solve by its adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`;
-      "pivoted" transposes its own factors), not by autodiff of the arithmetic. The
-      drive task on 2026-12-24 (`bench_optimize.py --gradients-only`, five runs): forward
-      0.79–1.19 ms with "pivoted", 0.41–0.61 ms with "schur", 1.9–3.1 ms with "lu"; a
-      reverse-mode gradient 2.5–3.1× its own forward run with "pivoted" (1.0–1.3× the
-      "lu" forward; 2.4–2.7× with `solver=jaxsnake.LoopedRungeKutta(diffrax.Tsit5())`,
-      whose backward pass does not replay diffrax's stage loop), 2.8–3.3× with "schur"
-      (0.6–0.7×), 3.8–5.7× with "lu". Their first
+      "pivoted" transposes its own factors), not by autodiff of the arithmetic. With the
+      default solver, the drive task on the evening of 2026-12-24 (`bench_optimize.py
+      --gradients-only`, four runs): forward 0.69–1.17 ms with "pivoted", 0.32–0.60 ms
+      with "schur", 1.6–3.0 ms with "lu"; a reverse-mode gradient 2.1–2.7× its own forward
+      run with "pivoted" (0.95–1.3× the "lu" forward), 2.4–2.9× with "schur"
+      (0.54–0.72×), 3.5–4.9× with "lu". Their first
       gradient call compiles longer (12 s with "pivoted", 10–12 s with "schur", 6.6–6.9 s
       with "lu"), so "lu" stays the default: "pivoted" pays off after about 1,200
       gradient evaluations of that task.
