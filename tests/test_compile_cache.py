@@ -407,7 +407,7 @@ RUN_OPTIMIZE = textwrap.dedent(
 
 def test_an_optimisation_step_is_written_to_the_cache(tmp_path):
     """Oracle: the cache folder. The compiled step of `optimize_gait` (a gradient through the
-    singularity event's root find) and the compiled costs and residuals of the constrained
+    singularity event's stop time) and the compiled costs and residuals of the constrained
     method hold no host callbacks where the problem's times were checked on the host, so JAX
     writes them (`jit__round`, `jit__costs_and_residuals`) to the cache, and keeps their
     traced programs (the multistart round, the costs at the start and after the outer step:

@@ -207,7 +207,9 @@ def test_singular_stop_gives_finite_masked_loss_and_gradient():
     gait, which carries the stop time's derivative (dt*/dδ_φ = −1/ω_φ through the penalty),
     against central finite differences (relative error ≤ 1e-5). (With respect to the initial
     velocities the two differ by 2% here: at φ → π/2 the board's ẋ, ẏ grow like 1/cos φ, and
-    the sensitivity of the state near the stop is not resolved to that precision.)"""
+    with the step sizes held fixed in the reverse pass, as adaptive solvers do, the state's
+    sensitivity near the stop is not resolved to that precision; with constant steps the two
+    agree to 1e-8, README.)"""
     problem, _, params, q0, qdot0 = _nonholonomic_shape_case()
     gait = js.SinusoidalGait([1.2, 2.0], [1.1, 0.9], [0.2, 0.7])
     objective = _objective(False)
