@@ -227,6 +227,30 @@ def test_singular_stop_gives_finite_masked_loss_and_gradient():
     _assert_close(ravel_pytree(grad[0])[0], fd)
 
 
+def test_stop_time_derivative_in_the_hamiltonian_formulation_is_the_closed_form():
+    """Oracle: the thesis board (2.25) with all c's = 0 and θ̇₀ = 0 keeps φ = φ₀ + φ̇₀ t
+    exactly and stops where det a = 0, at φ = 60° (2.27): t* = (π/3 − φ₀)/φ̇₀, so
+    dt*/dφ₀ = −1/φ̇₀, dt*/dφ̇₀ = −t*/φ̇₀, and φ(t*) = π/3 moves with neither (its
+    derivatives 0). Reverse mode through the Hamiltonian formulation, whose state is (q, p):
+    the stop time's derivative carries the momenta's velocity ṗ (`with_stop_time_derivative`).
+    Tolerance 1e-6 (the stop lies at the det margin, just short of 60°: dt*/dφ̇₀ is 9e-8
+    from the closed form here)."""
+    params = js.SnakeboardParams.thesis()
+    zero = dict(c1=0.0, c2=0.0, c4=0.0, c6=0.0, c7=0.0)
+    ts = jnp.linspace(0.0, 1.0, 11)
+
+    def stop(x):
+        q0, _, p0 = js.initial_state_from_momenta(params, phi=x[0], phidot=x[1], **zero)
+        traj = js.simulate(params, q0, p0=p0, t1=1.0, ts=ts, formulation="hamiltonian", rtol=TOL, atol=TOL)
+        return jnp.stack([traj.t_stop, traj.q_final[4]]), traj.status
+
+    x = jnp.array([0.9, 0.5])
+    jacobian, status = jax.jit(jax.jacrev(stop, has_aux=True))(x)
+    assert int(status) == js.STATUS_NAMES.index("singular_mass_matrix")
+    t_star = (np.pi / 3 - 0.9) / 0.5
+    np.testing.assert_allclose(jacobian, [[-1 / 0.5, -t_star / 0.5], [0.0, 0.0]], atol=1e-6)
+
+
 def test_step_limit_gives_finite_masked_loss_and_gradient():
     """Over t1 = 40 s, small torques at 5 rad/s, the torque case runs out of its 256 steps
     (status max_steps_reached, NaN rows); the loss and its gradient stay finite. Oracles:
