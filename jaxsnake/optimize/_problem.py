@@ -41,9 +41,9 @@ class GaitProblem(eqx.Module):
       Tsit5's tableau, steps, error estimate and dense output (the same solution as
       `diffrax.Tsit5()` to round-off) with its stages in a loop of fixed trip count, whose
       backward pass keeps the stages' residuals where diffrax's checkpointed stage loop
-      replays them. The drive task's reverse-mode gradient costs 3.5–4.4× its forward run
-      with it against 3.9–5.5× with `diffrax.Tsit5()` (2026-12-24, `bench_optimize.py
-      --gradients-only`, two runs), the forward run and the compile unchanged.
+      replays them. The drive task's reverse-mode gradient costs 3.45–4.87× its forward run
+      with it against 3.77–5.52× with `diffrax.Tsit5()` (2026-12-24, `bench_optimize.py
+      --gradients-only`, four runs), the forward run and the compile unchanged.
       `jaxsnake.UnrolledRungeKutta()` (the stages unrolled) makes the gradient cheaper
       still for a compile 1.7× as long;
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or

@@ -13,6 +13,7 @@ by optimistix's implicit adjoint, through lineax and a host callback).
 """
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
@@ -90,23 +91,27 @@ def with_stop_time_derivative(
     `signs`, `linear_solver`, `scalarize` as for `singularity_condition`.
     """
 
-    def condition(system, y, signs_):
-        return singularity_condition(system, y, N, signs_, linear_solver, scalarize)
+    # only arrays pass through the custom_jvp; the rest of args (functions, Python numbers
+    # of a user's system or control) is closed over
+    arrays, rest = eqx.partition(args, eqx.is_array)
+
+    def condition(arrays_, y, signs_):
+        return singularity_condition(eqx.combine(arrays_, rest)[0], y, N, signs_, linear_solver, scalarize)
 
     @jax.custom_jvp
-    def saves(ts, ys, code_, signs_, args_):
+    def saves(ts, ys, code_, signs_, arrays_):
         return ts, ys
 
     @saves.defjvp
     def saves_jvp(primals, tangents):
-        ts, ys, code_, signs_, args_ = primals
-        dts, dys, _, _, dargs = tangents
+        ts, ys, code_, signs_, arrays_ = primals
+        dts, dys, _, _, darrays = tangents
         last = jnp.sum(jnp.isfinite(ts)) - 1
         at_last = jnp.arange(ts.shape[0]) == last
         t_stop, y_stop = ts[last], ys[last]
-        _, dc = jax.jvp(lambda s, y: condition(s, y, signs_), (args_[0], y_stop), (dargs[0], dys[last]))
-        velocity = dynamics(t_stop, y_stop, args_)
-        _, rate = jax.jvp(lambda y: condition(args_[0], y, signs_), (y_stop,), (velocity,))
+        _, dc = jax.jvp(lambda a, y: condition(a, y, signs_), (arrays_, y_stop), (darrays, dys[last]))
+        velocity = dynamics(t_stop, y_stop, eqx.combine(arrays_, rest))
+        _, rate = jax.jvp(lambda y: condition(arrays_, y, signs_), (y_stop,), (velocity,))
         stopped = code_ == ENDED_AT_EVENT
         dt = jnp.where(stopped, -dc / jnp.where(stopped, rate, 1.0), 0.0)
         return (ts, ys), (
@@ -114,7 +119,7 @@ def with_stop_time_derivative(
             dys + jnp.where(at_last[:, None], velocity[None, :] * dt, 0.0),
         )
 
-    return saves(saved_ts, saved_ys, code, signs, args)
+    return saves(saved_ts, saved_ys, code, signs, arrays)
 
 
 def status(code, rank_margin, matrix_margin):
