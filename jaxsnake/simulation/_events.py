@@ -68,6 +68,12 @@ def singularity_event(N: int, signs, linear_solver: str = "lu", scalarize: bool 
     return diffrax.Event(condition, root_finder=SINGULARITY_ROOT_FINDER)
 
 
+def last_save_index(saved_ts):
+    """The index of the final state among the saves of `SaveAt(ts=ts, t1=True)`: diffrax
+    packs them, the ts reached first, then the t1 (or event) save, then inf."""
+    return jnp.sum(jnp.isfinite(saved_ts)) - 1
+
+
 def with_stop_time_derivative(
     dynamics, args, saved_ts, saved_ys, code, N: int, signs, linear_solver: str, scalarize: bool
 ):
@@ -91,9 +97,9 @@ def with_stop_time_derivative(
     `signs`, `linear_solver`, `scalarize` as for `singularity_condition`.
     """
 
-    # only arrays pass through the custom_jvp; the rest of args (functions, Python numbers
-    # of a user's system or control) is closed over
-    arrays, rest = eqx.partition(args, eqx.is_array)
+    # only floating arrays pass through the custom_jvp; the rest of args (integers,
+    # functions, Python numbers of a user's system or control) is closed over
+    arrays, rest = eqx.partition(args, eqx.is_inexact_array)
 
     def condition(arrays_, y, signs_):
         return singularity_condition(eqx.combine(arrays_, rest)[0], y, N, signs_, linear_solver, scalarize)
@@ -106,12 +112,14 @@ def with_stop_time_derivative(
     def saves_jvp(primals, tangents):
         ts, ys, code_, signs_, arrays_ = primals
         dts, dys, _, _, darrays = tangents
-        last = jnp.sum(jnp.isfinite(ts)) - 1
+        last = last_save_index(ts)
         at_last = jnp.arange(ts.shape[0]) == last
         t_stop, y_stop = ts[last], ys[last]
-        _, dc = jax.jvp(lambda a, y: condition(a, y, signs_), (arrays_, y_stop), (darrays, dys[last]))
+        # one linearisation of c at the stop: dc along the tangents, ∇_y c · f along f
+        _, linear = jax.linearize(lambda a, y: condition(a, y, signs_), arrays_, y_stop)
         velocity = dynamics(t_stop, y_stop, eqx.combine(arrays_, rest))
-        _, rate = jax.jvp(lambda y: condition(arrays_, y, signs_), (y_stop,), (velocity,))
+        dc = linear(darrays, dys[last])
+        rate = linear(jax.tree.map(jnp.zeros_like, arrays_), velocity)
         stopped = code_ == ENDED_AT_EVENT
         dt = jnp.where(stopped, -dc / jnp.where(stopped, rate, 1.0), 0.0)
         return (ts, ys), (

@@ -10,7 +10,7 @@ from .. import mechanics
 from ..inputs import AbstractInput, AbstractTorque, PrescribedShape
 from ..systems import AbstractSystem, coordinate_index, multiplier_names, num_coordinates
 from ._dynamics import model_lagrangian, without_gradient
-from ._events import singularity_margins, status
+from ._events import last_save_index, singularity_margins, status
 
 STATUS_NAMES = (
     "success",
@@ -133,9 +133,7 @@ def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Traject
     system, control, o = problem.system, problem.control, problem.options
     dynamics, N, ts = problem.dynamics, problem.dimension, o.ts
 
-    # diffrax packs the saves: the ts reached first, then the t1 (or event) save, then
-    # inf. The last finite entry is the final state.
-    last = jnp.sum(jnp.isfinite(saved_ts)) - 1
+    last = last_save_index(saved_ts)
     t_stop = saved_ts[last]
     y_final = saved_ys[last]
     valid = jnp.arange(ts.shape[0]) < last
