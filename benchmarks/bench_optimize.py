@@ -126,20 +126,21 @@ def gradient_cost(task):
 def reverse_gradient_rows(problem) -> list[dict]:
     """Issue 10 §3: one reverse-mode gradient of the drive task (x(4π) by
     `jax.value_and_grad`, 3 gait parameters) against a forward run with the default
-    settings (LAPACK's LU, `LoopedRungeKutta(Tsit5())`), interleaved in one process; and
-    the same with diffrax's own `Tsit5()` (the default until 2026-12-24, whose backward
-    pass replays its checkpointed stage loop), and with `linear_solver="pivoted"` and
-    `"schur"`, whose integration loops XLA:CPU compiles into one kernel under loop kernels
-    and whose reverse mode is the solve's adjoint rule."""
+    settings (`linear_solver="pivoted"`, `LoopedRungeKutta(Tsit5())`), interleaved in one
+    process; and the same with LAPACK's LU (`"lu"`, `simulate`'s default and
+    `GaitProblem`'s until the night of 2026-12-24), with LU and diffrax's own `Tsit5()`
+    (the defaults until that evening; its backward pass replays its checkpointed stage
+    loop), and with `"schur"`. "pivoted" and "schur" leave no LAPACK call in the loop and
+    differentiate the solve by its adjoint rule."""
     variants = dict(
         default=problem,
-        stock=dataclasses.replace(problem, solver=diffrax.Tsit5()),
-        pivoted=dataclasses.replace(problem, linear_solver="pivoted"),
+        lu=dataclasses.replace(problem, linear_solver="lu"),
+        stock=dataclasses.replace(problem, linear_solver="lu", solver=diffrax.Tsit5()),
         schur=dataclasses.replace(problem, linear_solver="schur"),
     )
     labels = dict(
-        stock="solver=diffrax.Tsit5() (the former default)",
-        pivoted="linear_solver='pivoted'",
+        lu="linear_solver='lu' (the former default)",
+        stock="linear_solver='lu', solver=diffrax.Tsit5() (the defaults until 12-24 evening)",
         schur="linear_solver='schur'",
     )
 

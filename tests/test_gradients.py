@@ -125,17 +125,18 @@ def _nonholonomic_shape_schur_case():
     return (dataclasses.replace(problem, linear_solver="schur"), *rest)
 
 
-def _nonholonomic_shape_pivoted_case():
-    """The shape case with the elementwise pivoted LU, whose reverse mode is the adjoint
-    rule transposing the forward pass's own factors."""
+def _nonholonomic_shape_lu_case():
+    """The shape case with LAPACK's LU (`simulate`'s default; `GaitProblem`'s is the
+    elementwise pivoted LU, whose reverse mode is the adjoint rule transposing the forward
+    pass's own factors), whose reverse mode is autodiff through LAPACK's solve."""
     problem, *rest = _nonholonomic_shape_case()
-    return (dataclasses.replace(problem, linear_solver="pivoted"), *rest)
+    return (dataclasses.replace(problem, linear_solver="lu"), *rest)
 
 
 CASES = {
     "nonholonomic-shape": (_nonholonomic_shape_case, False),
     "nonholonomic-shape-schur": (_nonholonomic_shape_schur_case, False),
-    "nonholonomic-shape-pivoted": (_nonholonomic_shape_pivoted_case, False),
+    "nonholonomic-shape-lu": (_nonholonomic_shape_lu_case, False),
     "nonholonomic-torque": (_nonholonomic_torque_case, True),
     "extended-torque": (_extended_torque_case, True),
 }

@@ -41,31 +41,34 @@ class GaitProblem(eqx.Module):
       Tsit5's tableau, steps, error estimate and dense output (the same solution as
       `diffrax.Tsit5()` to round-off) with its stages in a loop of fixed trip count, whose
       backward pass keeps the stages' residuals where diffrax's checkpointed stage loop
-      replays them. The drive task's reverse-mode gradient costs 3.45–4.87× its forward run
-      with it against 3.77–5.52× with `diffrax.Tsit5()` (2026-12-24, `bench_optimize.py
-      --gradients-only`, four runs), the forward run and the compile unchanged.
+      replays them. With "lu", the drive task's reverse-mode gradient cost 3.45–4.87× its
+      forward run with it against 3.77–5.52× with `diffrax.Tsit5()` (2026-12-24,
+      `bench_optimize.py --gradients-only`, four runs), the forward run and the compile
+      unchanged.
       `jaxsnake.UnrolledRungeKutta()` (the stages unrolled) makes the gradient cheaper
       still for a compile 1.7× as long;
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters);
     - `linear_solver`: the saddle-point solve of each right-hand side, as for `simulate`:
-      "lu" (LAPACK, the default), "pivoted" (LU with partial pivoting in elementwise
-      operations, `mechanics.pivoted_solve`: LAPACK's pivots, any nonsingular matrix) or
-      "schur" (the Schur complement; needs non-vanishing leading principal minors of the
-      mass matrix, true for every positive definite kinetic energy). "pivoted" and
-      "schur" leave no LAPACK call in the integration loop, which XLA:CPU then compiles
-      into one kernel (`jaxsnake.loop_kernels()`), and in reverse mode they differentiate
-      the saddle-point solve by its adjoint (`mechanics.lagrange_dalembert(reverse_rule=True)`;
-      "pivoted" transposes its own factors), not by autodiff of the arithmetic. With the
-      default solver, the drive task on the evening of 2026-12-24 (`bench_optimize.py
+      "pivoted" (the default: LU with partial pivoting in elementwise operations,
+      `mechanics.pivoted_solve`, LAPACK's pivots, any nonsingular matrix), "lu" (LAPACK,
+      `simulate`'s default) or "schur" (the Schur complement; needs non-vanishing leading
+      principal minors of the mass matrix, true for every positive definite kinetic
+      energy). "pivoted" and "schur" leave no LAPACK call in the integration loop, which
+      XLA:CPU then compiles into one kernel (`jaxsnake.loop_kernels()`), and in reverse
+      mode they differentiate the saddle-point solve by its adjoint
+      (`mechanics.lagrange_dalembert(reverse_rule=True)`; "pivoted" transposes its own
+      factors), not by autodiff of the arithmetic. The values agree with "lu" to
+      round-off. The drive task on the evening of 2026-12-24 (`bench_optimize.py
       --gradients-only`, four runs): forward 0.69–1.17 ms with "pivoted", 0.32–0.60 ms
-      with "schur", 1.6–3.0 ms with "lu"; a reverse-mode gradient 2.1–2.7× its own forward
-      run with "pivoted" (0.95–1.3× the "lu" forward), 2.4–2.9× with "schur"
-      (0.54–0.72×), 3.5–4.9× with "lu". Their first
-      gradient call compiles longer (12 s with "pivoted", 10–12 s with "schur", 6.6–6.9 s
-      with "lu"), so "lu" stays the default: "pivoted" pays off after about 1,200
-      gradient evaluations of that task.
+      with "schur", 1.6–3.0 ms with "lu"; a reverse-mode gradient 2.1–2.7× its own
+      forward run with "pivoted" (0.95–1.3× the "lu" forward), 2.4–2.9× with "schur",
+      3.5–4.9× with "lu". What "pivoted" costs is compile time: a first gradient call
+      about 13 s against 7 s with "lu" (the same hour, 2026-12-24, fresh processes; the
+      persistent compilation cache, `jaxsnake.enable_compilation_cache`, keeps XLA's
+      part), repaid after some 1,500 gradient evaluations of that task in one process.
+      Pass "lu" for a few gradients in a fresh process.
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.
@@ -102,7 +105,7 @@ class GaitProblem(eqx.Module):
         max_steps: int = 4096,
         mode: str = "reverse",
         solver: diffrax.AbstractSolver | None = None,
-        linear_solver: str = "lu",
+        linear_solver: str = "pivoted",
     ):
         if model not in ("extended", "nonholonomic"):
             raise ValueError(f"model must be 'extended' or 'nonholonomic', got {model!r}")
