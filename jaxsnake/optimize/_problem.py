@@ -64,11 +64,12 @@ class GaitProblem(eqx.Module):
       --gradients-only`, four runs): forward 0.69–1.17 ms with "pivoted", 0.32–0.60 ms
       with "schur", 1.6–3.0 ms with "lu"; a reverse-mode gradient 2.1–2.7× its own
       forward run with "pivoted" (0.95–1.3× the "lu" forward), 2.4–2.9× with "schur",
-      3.5–4.9× with "lu". What "pivoted" costs is compile time: a first gradient call
-      about 13 s against 7 s with "lu" (the same hour, 2026-12-24, fresh processes; the
-      persistent compilation cache, `jaxsnake.enable_compilation_cache`, keeps XLA's
-      part), repaid after some 1,500 gradient evaluations of that task in one process.
-      Pass "lu" for a few gradients in a fresh process.
+      3.5–4.9× with "lu" (that night: 2.85–2.94× with "pivoted", 3.34–3.37× with "lu").
+      What "pivoted" costs is compile time: a first gradient call of 17.7 s against 8.5 s
+      with "lu" (`bench_compile.py`, fresh processes, 2026-12-24 23:12 UTC), 5.7 s against
+      4.5 s with the compilation cache warm (`jaxsnake.enable_compilation_cache`), repaid
+      after some 1,300 gradient evaluations of that task in a cold process. Pass "lu" for a
+      few gradients in a fresh process.
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.
