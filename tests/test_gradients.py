@@ -283,12 +283,14 @@ def test_unrolled_runge_kutta_reproduces_the_diffrax_solver(method):
     diffrax's solver: same tableau, error estimate and dense output. Oracle: diffrax's own
     `method` on the same problem: the same number of accepted steps, outputs and final state
     to round-off (1e-12), and for Tsit5 (FSAL; Dopri8 covers the non-FSAL path) the same
-    reverse-mode gradient to 1e-9."""
+    reverse-mode gradient to 1e-9. The reference and the unrolled solver solve with LAPACK's
+    LU (smaller programs to compile); the default's "pivoted" solve agrees with it to
+    round-off."""
     problem, gait, params, q0, qdot0 = _nonholonomic_shape_case()
     assert problem.solver == js.LoopedRungeKutta(diffrax.Tsit5())
     stock = diffrax.Tsit5() if method == "Tsit5" else diffrax.Dopri8()
-    reference = dataclasses.replace(problem, solver=stock)
-    candidates = [dataclasses.replace(problem, solver=UnrolledRungeKutta(stock))]
+    reference = dataclasses.replace(problem, solver=stock, linear_solver="lu")
+    candidates = [dataclasses.replace(problem, solver=UnrolledRungeKutta(stock), linear_solver="lu")]
     objective = _objective(False)
     x = (gait, params, q0, qdot0)
     if method == "Tsit5":
