@@ -397,7 +397,7 @@ RUN_OPTIMIZE = textwrap.dedent(
     from jaxsnake import optimize as opt
 
     problem = opt.GaitProblem(js.RollingDisk(), jnp.zeros(4), jnp.zeros(4), t1=1.0,
-                              ts=jnp.array([0.0, 1.0]), control="torque")
+                              ts=jnp.array([0.0, 1.0]), control="torque", linear_solver="lu")
     gait = js.ConstantSignal(jnp.array([0.0, 0.3]))
     opt.optimize_gait_constrained(problem, opt.TorqueEffort(), opt.TargetPose([0.2], names=("x",)), gait,
                                   max_outer=1, max_iters=2, progress=False)
@@ -411,5 +411,7 @@ def test_an_optimisation_step_is_written_to_the_cache(tmp_path):
     method hold no host callbacks where the problem's times were checked on the host, so JAX
     writes them (`jit__round`, `jit__costs_and_residuals`) to the cache, and keeps their
     traced programs (the multistart round, the costs at the start and after the outer step:
-    two programs at least)."""
+    two programs at least). The problem solves with LU, the smaller program to compile in a
+    fresh process; the default ("pivoted") gradient's callbacks are counted in
+    `test_a_gradient_of_a_gait_problem_has_no_host_callbacks`."""
     _assert_writes_entry(tmp_path, RUN_OPTIMIZE, "jit__round-", "jit__costs_and_residuals-", programs=2)
