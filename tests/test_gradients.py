@@ -126,9 +126,10 @@ def _nonholonomic_shape_schur_case():
 
 
 def _nonholonomic_shape_lu_case():
-    """The shape case with LAPACK's LU (`simulate`'s default; `GaitProblem`'s is the
-    elementwise pivoted LU, whose reverse mode is the adjoint rule transposing the forward
-    pass's own factors), whose reverse mode is autodiff through LAPACK's solve."""
+    """The shape case with LAPACK's LU (`simulate`'s default), differentiated by autodiff
+    through LAPACK's solve. (`GaitProblem`'s default, the elementwise pivoted LU of the
+    plain shape case, is differentiated by the adjoint rule, which transposes its own
+    factors.)"""
     problem, *rest = _nonholonomic_shape_case()
     return (dataclasses.replace(problem, linear_solver="lu"), *rest)
 

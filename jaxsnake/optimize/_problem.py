@@ -41,12 +41,8 @@ class GaitProblem(eqx.Module):
       Tsit5's tableau, steps, error estimate and dense output (the same solution as
       `diffrax.Tsit5()` to round-off) with its stages in a loop of fixed trip count, whose
       backward pass keeps the stages' residuals where diffrax's checkpointed stage loop
-      replays them. With "lu", the drive task's reverse-mode gradient cost 3.45–4.87× its
-      forward run with it against 3.77–5.52× with `diffrax.Tsit5()` (2026-12-24,
-      `bench_optimize.py --gradients-only`, four runs), the forward run and the compile
-      unchanged.
-      `jaxsnake.UnrolledRungeKutta()` (the stages unrolled) makes the gradient cheaper
-      still for a compile 1.7× as long;
+      replays them. `jaxsnake.UnrolledRungeKutta()` (the stages unrolled) makes the
+      gradient cheaper still for a compile 1.7× as long;
     - `mode`: "reverse" (`diffrax.RecursiveCheckpointAdjoint`, for `jax.grad`) or
       "forward" (`diffrax.ForwardMode`, for `jax.jvp` / `jax.jacfwd`, cheaper for few
       parameters);
@@ -60,16 +56,13 @@ class GaitProblem(eqx.Module):
       mode they differentiate the saddle-point solve by its adjoint
       (`mechanics.lagrange_dalembert(reverse_rule=True)`; "pivoted" transposes its own
       factors), not by autodiff of the arithmetic. The values agree with "lu" to
-      round-off. The drive task on the evening of 2026-12-24 (`bench_optimize.py
-      --gradients-only`, four runs): forward 0.69–1.17 ms with "pivoted", 0.32–0.60 ms
-      with "schur", 1.6–3.0 ms with "lu"; a reverse-mode gradient 2.1–2.7× its own
-      forward run with "pivoted" (0.95–1.3× the "lu" forward), 2.4–2.9× with "schur",
-      3.5–4.9× with "lu" (that night: 2.85–2.94× with "pivoted", 3.34–3.37× with "lu").
-      What "pivoted" costs is compile time: a first gradient call of 17.7 s against 8.5 s
-      with "lu" (`bench_compile.py`, fresh processes, 2026-12-24 23:12 UTC), 5.7 s against
-      4.5 s with the compilation cache warm (`jaxsnake.enable_compilation_cache`), repaid
-      after some 1,300 gradient evaluations of that task in a cold process. Pass "lu" for a
-      few gradients in a fresh process.
+      round-off. With these defaults the drive task's reverse-mode gradient cost
+      2.6–2.9× its forward run (2026-12-24, `bench_optimize.py --gradients-only`, three
+      runs), against 3.3–3.6× with "lu", whose forward run is 2.8× as long. What
+      "pivoted" costs is compile time: a first gradient call of 17.7 s against 8.5 s
+      with "lu" (fresh processes; 5.7 s against 4.5 s with the compilation cache warm,
+      `jaxsnake.enable_compilation_cache`). Pass "lu" for a few gradients in a fresh
+      process. README, "`GaitProblem`'s default saddle-point solve".
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.
