@@ -5,6 +5,8 @@ Models: "extended" (the thesis's L₁ with the multipliers as coordinates) and
 "hamiltonian" (state (q, p), extended model only).
 """
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -84,6 +86,16 @@ class Dynamics(eqx.Module):
             return mechanics.pivoted_solve
         n = num_coordinates(system)
         return lambda K, rhs: mechanics.block_solve(K, rhs, n)
+
+    def solved_by_lapack(self) -> "Dynamics":
+        """The same vector field with LAPACK's solve ("lu", differentiated by autodiff),
+        for what is evaluated once, outside the integration loop (the initial step, the
+        stop time's derivative): the same values to round-off from a fraction of the
+        elementwise eliminations' program, and there LAPACK's call splits no loop kernel.
+        Itself where it solves by LAPACK already, or is `scalarize`d (which needs "schur")."""
+        if self.scalarize or self.linear_solver == "lu":
+            return self
+        return dataclasses.replace(self, linear_solver="lu", reverse_rule=False)
 
     def split(self, system, y):
         N = model_dimension(system, self.model)

@@ -100,6 +100,9 @@ def with_stop_time_derivative(
     # only floating arrays pass through the custom_jvp; the rest of args (integers,
     # functions, Python numbers of a user's system or control) is closed over
     arrays, rest = eqx.partition(args, eqx.is_inexact_array)
+    # evaluated once, after the loop: by LAPACK (`Dynamics.solved_by_lapack`)
+    dynamics = dynamics.solved_by_lapack()
+    linear_solver = dynamics.linear_solver
 
     def condition(arrays_, y, signs_):
         return singularity_condition(eqx.combine(arrays_, rest)[0], y, N, signs_, linear_solver, scalarize)

@@ -182,8 +182,9 @@ def _initial_state(
         y0 = jnp.concatenate([q0, qdot0])
     # Signs and diagnostics: nothing is differentiated through them.
     fixed, q_, qdot_ = without_gradient((system, q0, qdot0))
-    # one program for the signs and the checks' magnitudes (the same quantities to round-off)
-    rank, matrix = singularity_indicators(fixed, q_, linear_solver, scalarize)
+    # one program for the signs and the checks' magnitudes (the same quantities to round-off),
+    # outside every loop: by LAPACK, a fraction of the elementwise eliminations' program
+    rank, matrix = singularity_indicators(fixed, q_, linear_solver if scalarize else "lu", scalarize)
     signs = jnp.sign(jnp.stack([rank, matrix]))
     W = fixed.constraint_forms(q_[:n])
     residual = jnp.zeros((), q0.dtype)

@@ -120,7 +120,10 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
         if o.stop_at_singularity
         else None
     )
-    dt0 = initial_step(dynamics, o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0)
+    # the initial step is taken once, outside the loop: by LAPACK (`solved_by_lapack`)
+    dt0 = initial_step(
+        dynamics.solved_by_lapack(), o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0
+    )
     with runtime_checks_off(o.times_checked):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(dynamics),
