@@ -112,3 +112,28 @@ def test_an_implicit_method_is_refused():
     """Oracle: the documented ValueError, naming the class."""
     with pytest.raises(ValueError, match="LoopedRungeKutta needs an explicit Runge–Kutta method"):
         js.LoopedRungeKutta(diffrax.Kvaerno5())
+
+
+def test_the_first_solver_state_given_outside_the_loop_is_diffrax_s_own():
+    """Oracle: diffrax's `solver.init` on the loop's own vector field. The first state
+    that `simulate` gives `diffeqsolve` for the elementwise solves (f(t0, y0) of an FSAL
+    tableau, evaluated by LAPACK: `Dynamics.solved_by_lapack`) equals the state of the
+    loop's elementwise right-hand side to 1e-12 and f(t0, y0) itself; where the adjoint
+    does not differentiate a given state (`BacksolveAdjoint`), or no first step is known,
+    none is given."""
+    from jaxsnake.simulation import Dynamics, initial_solver_state
+
+    params = js.SnakeboardParams.thesis()
+    q0, qdot0, _ = js.initial_state_from_momenta(params, phi=0.3)
+    y0 = jnp.concatenate([q0, qdot0])
+    args = (js.Snakeboard(params), None, 0.0)
+    pivoted = Dynamics("extended", "lagrangian", linear_solver="pivoted")
+    once = pivoted.solved_by_lapack()
+    assert once.linear_solver == "lu" and pivoted.solved_by_lapack() == once
+    solver, adjoint = js.LoopedRungeKutta(diffrax.Tsit5()), diffrax.RecursiveCheckpointAdjoint()
+    given = initial_solver_state(once, solver, adjoint, 0.0, 1.0, y0, args, 0.01)
+    own = solver.init(diffrax.ODETerm(pivoted), 0.0, 0.01, y0, args)
+    np.testing.assert_allclose(given, own, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(given, pivoted(0.0, y0, args), rtol=1e-12, atol=1e-12)
+    assert initial_solver_state(once, solver, diffrax.BacksolveAdjoint(), 0.0, 1.0, y0, args, 0.01) is None
+    assert initial_solver_state(once, solver, adjoint, 0.0, 1.0, y0, args, None) is None

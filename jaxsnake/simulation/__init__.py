@@ -47,6 +47,7 @@ from ._simulate import integrate as integrate
 from ._simulate import simulate as simulate
 from ._solvers import LoopedRungeKutta as LoopedRungeKutta
 from ._solvers import UnrolledRungeKutta as UnrolledRungeKutta
+from ._solvers import initial_solver_state as initial_solver_state
 from ._solvers import initial_step as initial_step
 from ._trajectory import STATUS_NAMES as STATUS_NAMES
 from ._trajectory import Trajectory as Trajectory

@@ -17,7 +17,7 @@ from ._problem import (
     initial_state,
     problem_from,
 )
-from ._solvers import initial_step
+from ._solvers import initial_solver_state, initial_step
 from ._trajectory import Trajectory, assemble_trajectory
 
 
@@ -120,10 +120,13 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
         if o.stop_at_singularity
         else None
     )
-    # the initial step is taken once, outside the loop: by LAPACK (`solved_by_lapack`)
-    dt0 = initial_step(
-        dynamics.solved_by_lapack(), o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0
-    )
+    # The initial step and the solver's first state (FSAL: f(t0, y0)) are evaluated once,
+    # outside the loop: by LAPACK (`Dynamics.solved_by_lapack`), the same to round-off.
+    once = dynamics.solved_by_lapack()
+    dt0 = initial_step(once, o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0)
+    solver_state = None
+    if once is not dynamics:
+        solver_state = initial_solver_state(once, o.solver, o.adjoint, o.t0, o.t1, problem.y0, args, dt0)
     with runtime_checks_off(o.times_checked):
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(dynamics),
@@ -138,6 +141,7 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
             adjoint=o.adjoint,
             event=event,
             max_steps=o.max_steps,
+            solver_state=solver_state,
             throw=False,
             progress_meter=o.progress_meter,
         )

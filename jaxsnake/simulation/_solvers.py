@@ -187,3 +187,21 @@ def initial_step(vector_field, solver, controller, t0, t1, y0, args, dt0):
     y0, args = without_gradient((y0, args))
     tnext, _ = controller.init(term, t0, t1, y0, None, args, solver.func, solver.error_order(term))
     return jax.lax.stop_gradient(tnext - t0)
+
+
+# The adjoints that differentiate a `solver_state` given to `diffeqsolve` (the others,
+# `BacksolveAdjoint` and `ImplicitAdjoint`, reject its derivative).
+_SOLVER_STATE_ADJOINTS = (diffrax.RecursiveCheckpointAdjoint, diffrax.DirectAdjoint, diffrax.ForwardMode)
+
+
+def initial_solver_state(vector_field, solver, adjoint, t0, t1, y0, args, dt0):
+    """`solver.init` for the `ODETerm` of `vector_field`, as `diffeqsolve` would make it
+    from its own terms (for an FSAL tableau f(t0, y0)), or `None` (then `diffeqsolve`
+    makes it) where `dt0` is `None` or `adjoint` does not differentiate a given state.
+
+    For a state evaluated by another program of the same vector field than the loop's
+    (`Dynamics.solved_by_lapack`). **Arguments:** as `initial_step`, with `dt0` [s] the
+    first step and `adjoint` `diffeqsolve`'s."""
+    if dt0 is None or not isinstance(adjoint, _SOLVER_STATE_ADJOINTS):
+        return None
+    return solver.init(diffrax.ODETerm(vector_field), t0, jnp.minimum(t0 + dt0, t1), y0, args)
