@@ -183,8 +183,10 @@ def _initial_state(
     # Signs and diagnostics: nothing is differentiated through them.
     fixed, q_, qdot_ = without_gradient((system, q0, qdot0))
     # one program for the signs and the checks' magnitudes (the same quantities to round-off),
-    # outside every loop: by LAPACK, a fraction of the elementwise eliminations' program
-    rank, matrix = singularity_indicators(fixed, q_, linear_solver if scalarize else "lu", scalarize)
+    # outside every loop; for "pivoted" by LAPACK, a fraction of the elimination's program
+    # ("schur" stays: under a batch's vmap its elimination is cheaper than LAPACK's calls)
+    once = "lu" if linear_solver == "pivoted" else linear_solver
+    rank, matrix = singularity_indicators(fixed, q_, once, scalarize)
     signs = jnp.sign(jnp.stack([rank, matrix]))
     W = fixed.constraint_forms(q_[:n])
     residual = jnp.zeros((), q0.dtype)
