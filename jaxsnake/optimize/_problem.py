@@ -59,10 +59,11 @@ class GaitProblem(eqx.Module):
       round-off. With these defaults the drive task's reverse-mode gradient cost
       2.6–2.9× its forward run (2026-12-24, `bench_optimize.py --gradients-only`, three
       runs), against 3.3–3.6× with "lu", whose forward run is 2.8× as long. What
-      "pivoted" costs is compile time: a first gradient call of 17.7 s against 8.5 s
-      with "lu" (fresh processes; 5.7 s against 4.5 s with the compilation cache warm,
-      `jaxsnake.enable_compilation_cache`). Pass "lu" for a few gradients in a fresh
-      process. README, "`GaitProblem`'s default saddle-point solve".
+      "pivoted" costs is compile time: a first gradient call of 14.6–20.1 s against
+      12.5–14.1 s with "lu" (2026-12-25, fresh processes without the compilation cache,
+      three alternating pairs; what runs once, outside the loop, solves by LAPACK for
+      both). Pass "lu" for a few gradients in a fresh process. README, "`GaitProblem`'s
+      default saddle-point solve" and "What runs once solves by LAPACK".
 
     **Raises:** `ValueError` for an unknown model, control kind, mode or linear solver, and for t1 ≤ 0 or
     output times outside [0, t1] or not strictly increasing.

@@ -91,7 +91,10 @@ class SimulationOptions(eqx.Module):
       `mechanics.pivoted_solve`: LAPACK's pivots, any nonsingular matrix; no LAPACK call
       in the loop, so that XLA:CPU compiles it into one kernel). With `"schur"` or `"pivoted"` the
       checkpointed adjoint differentiates the solve by its adjoint rule; another adjoint
-      differentiates their arithmetic.
+      differentiates their arithmetic. What `simulate` evaluates once, outside the loop (the
+      initial step, the solver's first state, the stop time's derivative), solves by LAPACK
+      whatever the option (`Dynamics.solved_by_lapack`): the same values to round-off, a
+      smaller program.
     - `scalarize`: evaluate the right-hand side and the singularity indicators as the
       scalar programs of their entries (`jaxsnake.scalarize`): the same values to
       round-off, with the structural zeros of the mass matrix folded at trace time: about
