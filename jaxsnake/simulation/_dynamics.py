@@ -90,9 +90,10 @@ class Dynamics(eqx.Module):
     def solved_by_lapack(self) -> "Dynamics":
         """The same vector field with LAPACK's solve ("lu", differentiated by autodiff),
         for what is evaluated once, outside the integration loop (the initial step, the
-        stop time's derivative): the same values to round-off from a fraction of the
-        elementwise eliminations' program, and there LAPACK's call splits no loop kernel.
-        Itself where it solves by LAPACK already, or is `scalarize`d (which needs "schur")."""
+        solver's first state, the stop time's derivative): the same values to round-off
+        from a fraction of the elementwise eliminations' program, and there LAPACK's call
+        splits no loop kernel. Itself where it solves by LAPACK already, or is `scalarize`d
+        (which needs "schur")."""
         if self.scalarize or self.linear_solver == "lu":
             return self
         return dataclasses.replace(self, linear_solver="lu", reverse_rule=False)
