@@ -74,9 +74,7 @@ def last_save_index(saved_ts):
     return jnp.sum(jnp.isfinite(saved_ts)) - 1
 
 
-def with_stop_time_derivative(
-    dynamics, args, saved_ts, saved_ys, code, N: int, signs, linear_solver: str, scalarize: bool
-):
+def with_stop_time_derivative(dynamics, args, saved_ts, saved_ys, code, N: int, signs):
     """`(saved_ts, saved_ys)` of `SaveAt(ts=ts, t1=True)`, unchanged, whose derivative
     carries the stop time's where the run ended at the singularity event.
 
@@ -92,9 +90,10 @@ def with_stop_time_derivative(
     the trajectory meets the singular set tangentially (∇_y c · f = 0) the derivative is
     not finite.
 
-    **Arguments:** `dynamics` the vector field f(t, y, args); `args` its arguments (the
-    system first); `saved_ts` (T + 1,), `saved_ys` (T + 1, D); `code` the end code; `N`,
-    `signs`, `linear_solver`, `scalarize` as for `singularity_condition`.
+    **Arguments:** `dynamics` the vector field f(t, y, args), a `Dynamics` (its linear
+    solver and `scalarize` also give the condition's); `args` its arguments (the system
+    first); `saved_ts` (T + 1,), `saved_ys` (T + 1, D); `code` the end code; `N`, `signs`
+    as for `singularity_condition`.
     """
 
     # only floating arrays pass through the custom_jvp; the rest of args (integers,
@@ -102,7 +101,7 @@ def with_stop_time_derivative(
     arrays, rest = eqx.partition(args, eqx.is_inexact_array)
     # evaluated once, after the loop: by LAPACK (`Dynamics.solved_by_lapack`)
     dynamics = dynamics.solved_by_lapack()
-    linear_solver = dynamics.linear_solver
+    linear_solver, scalarize = dynamics.linear_solver, dynamics.scalarize
 
     def condition(arrays_, y, signs_):
         return singularity_condition(eqx.combine(arrays_, rest)[0], y, N, signs_, linear_solver, scalarize)

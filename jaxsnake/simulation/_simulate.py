@@ -148,9 +148,7 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
     code = end_code(sol.result)
     ts, ys = sol.ts, sol.ys
     if event is not None:
-        ts, ys = with_stop_time_derivative(
-            dynamics, args, ts, ys, code, problem.dimension, problem.signs, o.linear_solver, o.scalarize
-        )
+        ts, ys = with_stop_time_derivative(dynamics, args, ts, ys, code, problem.dimension, problem.signs)
     return assemble_trajectory(problem, ts, ys, code, sol.stats["num_accepted_steps"])
 
 
