@@ -16,6 +16,7 @@ What lives where (one concept a file):
   (fewer, fused XLA kernels per step);
 - `_controllers.py`: `PredictiveController`, the default step-size control;
 - `_solvers.py`: `UnrolledRungeKutta`, `LoopedRungeKutta` and the first step of an adaptive integration;
+- `_unit_time.py`: `LoopTime`, the single run's loop in unit time s = (t − t₀)/(t₁ − t₀);
 - `_hamilton_jacobi.py`: `integrate_guler`, the total differential equations of Güler's
   Hamilton–Jacobi method (singular Lagrangians, thesis §1.9) along t.
 
@@ -52,3 +53,4 @@ from ._solvers import initial_step as initial_step
 from ._trajectory import STATUS_NAMES as STATUS_NAMES
 from ._trajectory import Trajectory as Trajectory
 from ._trajectory import mask_after_stop as mask_after_stop
+from ._unit_time import LoopTime as LoopTime

@@ -19,6 +19,7 @@ from ._problem import (
 )
 from ._solvers import initial_solver_state, initial_step
 from ._trajectory import Trajectory, assemble_trajectory
+from ._unit_time import LoopTime
 
 
 def simulate(
@@ -124,20 +125,24 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
     # outside the loop: by LAPACK (`Dynamics.solved_by_lapack`), the same to round-off.
     once = dynamics.solved_by_lapack()
     dt0 = initial_step(once, o.solver, o.stepsize_controller, o.t0, o.t1, problem.y0, args, o.dt0)
+    # In unit time the loop's t1 is a constant (`LoopTime`).
+    time = LoopTime.of(o.t0, o.t1, o.stepsize_controller)
+    field, step = time.vector_field(dynamics), time.step(dt0)
     solver_state = None
     if once is not dynamics:
-        solver_state = initial_solver_state(once, o.solver, o.adjoint, o.t0, o.t1, problem.y0, args, dt0)
+        solver_state = initial_solver_state(
+            time.vector_field(once), o.solver, o.adjoint, *time.bounds, problem.y0, args, step
+        )
     with runtime_checks_off(o.times_checked):
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(dynamics),
+            diffrax.ODETerm(field),
             o.solver,
-            o.t0,
-            o.t1,
-            dt0,
+            *time.bounds,
+            step,
             problem.y0,
             args=args,
-            saveat=diffrax.SaveAt(ts=o.ts, t1=True),
-            stepsize_controller=o.stepsize_controller,
+            saveat=diffrax.SaveAt(ts=time.unit(o.ts), t1=True),
+            stepsize_controller=time.controller(o.stepsize_controller),
             adjoint=o.adjoint,
             event=event,
             max_steps=o.max_steps,
@@ -146,7 +151,7 @@ def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
             progress_meter=o.progress_meter,
         )
     code = end_code(sol.result)
-    ts, ys = sol.ts, sol.ys
+    ts, ys = time.saved_times(sol.ts), sol.ys
     if event is not None:
         ts, ys = with_stop_time_derivative(dynamics, args, ts, ys, code, problem.dimension, problem.signs)
     return assemble_trajectory(problem, ts, ys, code, sol.stats["num_accepted_steps"])

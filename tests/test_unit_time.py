@@ -1,0 +1,109 @@
+"""`LoopTime`: a single run integrated in unit time s = (t − t₀)/(t₁ − t₀) ∈ [0, 1].
+
+Oracles: the same run integrated in t itself (a controller wrapped in diffrax's
+`ClipStepSizeController`, whose times `LoopTime` does not map, keeps a run in t): the same
+accepted steps, the same states to round-off, the same stop time; the closed-form stop
+of the thesis board at φ = π/3; the end at t₁ exactly; and
+d q(t₁)/dt₁ = q̇(t₁). The compiled solve holds none of diffrax's chained `prevbefore`s
+of t₁, which the run in t holds (1,504 instructions on the thesis board).
+"""
+
+import re
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxsnake as js
+
+TOL = 1e-10
+PARAMS = js.SnakeboardParams.thesis()
+TS = jnp.linspace(0.0, 3.0, 7)
+
+
+def _problem(controller=None, phi=0.2, phidot=None, t1=3.0):
+    extra = {} if phidot is None else dict(phidot=phidot, c1=0.0, c2=0.0, c4=0.0, c6=0.0, c7=0.0)
+    q0, qdot0, _ = js.initial_state_from_momenta(PARAMS, phi=phi, **extra)
+    if controller is None:
+        options = js.SimulationOptions(t1=t1, ts=TS * (t1 / 3.0), rtol=TOL, atol=TOL)
+    else:
+        options = js.SimulationOptions(t1=t1, ts=TS * (t1 / 3.0), stepsize_controller=controller)
+    return js.simulation.make_problem(PARAMS, q0, qdot0, options=options)
+
+
+def _in_t():
+    """The default controller, kept in t by the wrapper (no step or jump times)."""
+    tol = jnp.asarray(TOL)
+    return diffrax.ClipStepSizeController(js.PredictiveController(rtol=tol, atol=tol))
+
+
+def _nextafter_instructions(compiled) -> int:
+    """Instructions of the optimised program (an `eqx` compiled function) that come
+    from `nextafter` (diffrax's `prevbefore` chain of t₁)."""
+    lines = compiled.compiled.as_text().splitlines()
+    return sum(
+        1 for line in lines if re.match(r"^\s+\S+ = ", line) and re.search(r'op_name="[^"]*nextafter"', line)
+    )
+
+
+def test_unit_time_takes_the_steps_of_the_run_in_t_without_the_chain_of_t1():
+    """Oracle: the run in t. Over 3 s of the thesis board: the same accepted steps, q to
+    1e-12, and both end at t₁ = 3 exactly; at φ(0) = 0.9, φ̇ = 0.5 both stop at
+    the same time, that of φ = π/3, (π/3 − 0.9)/0.5, to 1e-6 (the stop lies just short of
+    the singular set). The unit-time program has no `nextafter` instruction; the one in t
+    has the chain (at least 100)."""
+    compiled = {}
+    for name, controller in (("unit", None), ("t", _in_t())):
+        compiled[name] = eqx.filter_jit(js.simulation.integrate).lower(_problem(controller)).compile()
+    assert _nextafter_instructions(compiled["unit"]) == 0
+    assert _nextafter_instructions(compiled["t"]) >= 100
+
+    def run(name, **kw):  # the compiled programs, on problems of the same structure
+        return compiled[name](_problem(_in_t() if name == "t" else None, **kw))
+
+    unit, in_t = run("unit"), run("t")
+    assert int(unit.num_steps) == int(in_t.num_steps) > 50
+    np.testing.assert_allclose(np.asarray(unit.q), np.asarray(in_t.q), rtol=0, atol=1e-12)
+    assert float(unit.t_stop) == float(in_t.t_stop) == 3.0  # t₁ exactly
+
+    unit, in_t = run("unit", phi=0.9, phidot=0.5, t1=1.0), run("t", phi=0.9, phidot=0.5, t1=1.0)
+    assert unit.status_name == in_t.status_name == "singular_mass_matrix"
+    np.testing.assert_allclose(float(unit.t_stop), float(in_t.t_stop), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(float(unit.t_stop), (np.pi / 3 - 0.9) / 0.5, atol=1e-6)
+
+
+SLEIGH = js.ChaplyginSleigh(m=2.0, I=0.3, a=0.4)
+SLEIGH_Q0, SLEIGH_QDOT0 = jnp.zeros(3), jnp.array([0.5, 0.4, 1.0])  # ẏ = a θ̇: the edge at rest
+
+
+def _sleigh(t1, controller):
+    options = js.SimulationOptions(
+        t1=t1, ts=jnp.linspace(0.0, t1, 3), model="nonholonomic", stepsize_controller=controller, dt0=0.01
+    )
+    return js.simulation.make_problem(SLEIGH, SLEIGH_Q0, SLEIGH_QDOT0, options=options)
+
+
+def test_step_bounds_are_times():
+    """`PIDController(dtmax=0.05)` over 2 s, loose tolerances: in unit time its bound is
+    mapped, so it takes the steps of the same controller kept in t (the same count, at
+    least 2 / 0.05 = 40), and the states agree to 1e-12."""
+    pid = diffrax.PIDController(rtol=1e-4, atol=1e-4, dtmax=0.05)
+    unit = js.simulation.integrate(_sleigh(2.0, pid))
+    in_t = js.simulation.integrate(_sleigh(2.0, diffrax.ClipStepSizeController(pid)))
+    assert int(unit.num_steps) == int(in_t.num_steps) >= 40
+    np.testing.assert_allclose(np.asarray(unit.q), np.asarray(in_t.q), rtol=0, atol=1e-12)
+
+
+def test_the_end_state_moves_with_t1_at_its_velocity():
+    """d q(t₁)/dt₁ = q̇(t₁) (the definition of q̇), by reverse mode through the unit time's
+    map, to 1e-9."""
+    problem = _sleigh(1.5, js.PredictiveController(rtol=jnp.asarray(1e-12), atol=jnp.asarray(1e-12)))
+
+    def end(t1):
+        trajectory = js.simulation.integrate(eqx.tree_at(lambda p: p.options.t1, problem, t1))
+        return trajectory.q_final, trajectory.qdot_final
+
+    derivative, velocity = jax.jacrev(end, has_aux=True)(jnp.asarray(1.5))
+    np.testing.assert_allclose(np.asarray(derivative), np.asarray(velocity), rtol=0, atol=1e-9)
