@@ -271,7 +271,7 @@ def test_step_limit_gives_finite_masked_loss_and_gradient():
     t_stop = float(traj.t_stop)
     assert 0.0 < t_stop < 40.0
     np.testing.assert_allclose(float(EarlyStopPenalty()(traj)), (40.0 - t_stop) / 40.0, rtol=1e-12)
-    # the reference's own budget: in unit time (`UnitTime`) its steps are those of the
+    # the reference's own budget: in unit time (`LoopTime`) its steps are those of the
     # 40 s run scaled, so it may end with one more, of round-off size
     reference = dataclasses.replace(_nonholonomic_torque_case(t1=t_stop)[0], max_steps=512)
     (_, full), _ = _evaluate(reference, objective, (gait, params, q0, qdot0))
