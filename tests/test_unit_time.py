@@ -107,3 +107,31 @@ def test_the_end_state_moves_with_t1_at_its_velocity():
 
     derivative, velocity = jax.jacrev(end, has_aux=True)(jnp.asarray(1.5))
     np.testing.assert_allclose(np.asarray(derivative), np.asarray(velocity), rtol=0, atol=1e-9)
+
+
+def test_the_hamilton_jacobi_solve_takes_the_steps_of_the_solve_in_t():
+    """`integrate_guler`'s solve in unit time (Landau, rtol = atol = 1e-6 over 2 s). Oracle:
+    the same solve kept in t (its `PIDController` wrapped, as above), with the same first
+    step: the same accepted steps, the states to 1e-12, the outputs at the given times
+    exactly. The unit-time program has no `nextafter` instruction; the one in t has the chain."""
+    from jaxsnake.simulation import _hamilton_jacobi as hj
+
+    system = js.systems.Landau(B=2.0, k=1.0)
+    q, qdot = system.initial_state()
+    g = js.mechanics.guler_system(system.lagrangian, q, qdot)
+    y0 = jnp.concatenate([q, g.reference[g.n :], jnp.zeros(1)])
+    ts = jnp.linspace(0.0, 2.0, 5)
+    pid = diffrax.PIDController(rtol=1e-6, atol=1e-6)  # loose: a first step not mapped shows
+    runs, counts = {}, {}
+    for name, controller in (("unit", pid), ("t", diffrax.ClipStepSizeController(pid))):
+        args = (hj._Field(g, system.times), y0, jnp.asarray(0.0), jnp.asarray(2.0), ts)
+        args += (diffrax.Tsit5(), controller, 4096, "off")
+        compiled = hj._solve.lower(*args).compile()
+        counts[name], runs[name] = _nextafter_instructions(compiled), compiled(*args)
+    assert counts["unit"] == 0
+    assert counts["t"] >= 100
+    (saved, ys, *_, steps), (saved_t, ys_t, *_, steps_t) = runs["unit"], runs["t"]
+    assert int(steps) == int(steps_t) >= 5
+    np.testing.assert_allclose(np.asarray(ys), np.asarray(ys_t), rtol=0, atol=1e-12)
+    for times in (saved, saved_t):
+        np.testing.assert_array_equal(np.asarray(times), np.asarray(ts))

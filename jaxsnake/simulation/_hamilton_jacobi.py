@@ -17,6 +17,7 @@ from jaxtyping import Array, Float
 from .._programs import cached_program
 from ..mechanics import GulerSystem, is_concrete
 from ._options import check_times, checks_key, default_output_times, runtime_checks_off
+from ._unit_time import LoopTime
 
 # Largest constraint residual accepted in an initial state (relative to 1 + |state|).
 INITIAL_RESIDUAL_TOLERANCE = 1e-8
@@ -80,24 +81,34 @@ def _constraints(system, q, p):
     return system.constraints(q, p)
 
 
+# The first step tried [s]: what `diffeqsolve` tries where it is given none (it wraps the
+# terms, and its initial-step selection falls back to 0.01 for wrapped terms), given
+# explicitly so that in unit time it is the same step.
+FIRST_STEP = 0.01
+
+
 @eqx.filter_jit
 def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, checks: str):
     # diffrax's own time checks are host callbacks, which keep the solve out of the
     # persistent cache; where the times were checked on the host they are left out
     # (`checks` = `checks_key(...)`, the static key of this trace).
+    # In unit time the loop's t1 is a constant, and XLA folds diffrax's 100 chained
+    # `prevbefore(t1)` (1,504 of this program's 3,143 instructions on `Landau`; `LoopTime`).
+    time = LoopTime.of(t0, t1, controller)
     with runtime_checks_off(checks == "off"):
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(field),
+            diffrax.ODETerm(time.vector_field(field)),
             solver,
-            t0,
-            t1,
-            None,
+            *time.bounds,
+            time.step(FIRST_STEP),
             y0,
-            saveat=diffrax.SaveAt(ts=ts),
-            stepsize_controller=controller,
+            saveat=diffrax.SaveAt(ts=time.unit(ts)),
+            stepsize_controller=time.controller(controller),
             max_steps=max_steps,
             throw=False,
         )
+    # the saves at the times asked for, exactly (inf where none was made)
+    saved_ts = jnp.where(jnp.isfinite(sol.ts), ts, sol.ts)
     system, n = field.system, field.system.n
 
     def observe(t, y):
@@ -106,8 +117,8 @@ def _solve(field, y0, t0, t1, ts, solver, controller, max_steps, checks: str):
         q = q.at[_free_coordinates(system)].set(tF)
         return q, system.time_velocities(q, p, vF), system.constraints(q, p)
 
-    q, v, c = jax.vmap(observe)(sol.ts, sol.ys)
-    return sol.ts, sol.ys, q, v, c, sol.result._value, sol.stats["num_accepted_steps"]
+    q, v, c = jax.vmap(observe)(saved_ts, sol.ys)
+    return saved_ts, sol.ys, q, v, c, sol.result._value, sol.stats["num_accepted_steps"]
 
 
 # Their programs kept across processes (`_programs`) where the cache is on; the solve's
