@@ -135,3 +135,20 @@ def test_the_hamilton_jacobi_solve_takes_the_steps_of_the_solve_in_t():
     np.testing.assert_allclose(np.asarray(ys), np.asarray(ys_t), rtol=0, atol=1e-12)
     for times in (saved, saved_t):
         np.testing.assert_array_equal(np.asarray(times), np.asarray(ts))
+
+
+def test_a_run_that_stopped_does_not_move_with_t1():
+    """Oracle: a run that stops at the singular set (φ(0) = 0.9, φ̇ = 0.5: at
+    (π/3 − 0.9)/0.5 s, before t₁ = 1 s) stops there whatever t₁, so d t_stop/dt₁ = 0 and
+    d q(t_stop)/dt₁ = 0 (to 1e-9, by reverse mode). The saves never made are inf; their
+    map back to t must not give a NaN derivative (0 · inf)."""
+    problem = _problem(phi=0.9, phidot=0.5, t1=1.0)
+
+    def stop(t1):
+        trajectory = js.simulation.integrate(eqx.tree_at(lambda p: p.options.t1, problem, t1))
+        return trajectory.t_stop, trajectory.q_final
+
+    assert js.simulation.integrate(problem).status_name == "singular_mass_matrix"
+    dt_stop, dq_final = jax.jacrev(stop)(jnp.asarray(1.0))
+    np.testing.assert_allclose(float(dt_stop), 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(dq_final), 0.0, atol=1e-9)

@@ -100,5 +100,7 @@ class LoopTime(eqx.Module):
         stop) and inf kept (no save)."""
         if not self.in_unit_time:
             return saved
-        t = jnp.where(jnp.isfinite(saved), self.t0 + saved * self.span, saved)
+        # inf (no save) kept out of the product: its derivative, 0 · inf, would be NaN
+        finite = jnp.isfinite(saved)
+        t = jnp.where(finite, self.t0 + jnp.where(finite, saved, 0.0) * self.span, saved)
         return jnp.where(saved == 1, self.t1, t)
