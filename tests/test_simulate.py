@@ -13,6 +13,7 @@ from _closed_forms import closed_form_rhs
 from scipy.integrate import solve_ivp
 
 import jaxsnake as js
+from jaxsnake.simulation._events import RANK_CLASSIFICATION
 
 TS = jnp.linspace(0.0, 10.0, 501)
 C = dict(c1=1.0, c2=1.0, c4=1.0, c6=1.0, c7=1.0)
@@ -77,7 +78,9 @@ def test_stop_at_singular_mass_matrix(formulation):
     """Oracle: with all c's = 0, θ̇₀ = 0 every velocity but φ̇ vanishes and λ̇ = 0, so φ̈ = 0
     and φ = 0.9 + 0.5 t exactly; det a = 0 at φ = 60° (2.27), reached at
     t* = (π/3 − 0.9)/0.5. The run stops there with status singular_mass_matrix,
-    |t_stop − t*| ≤ 1e-6, no NaN before the stop, NaN after it."""
+    |t_stop − t*| ≤ 1e-6, no NaN before the stop, NaN after it. The status reads the rank
+    indicator alone: at the stop the matrix indicator is its tolerance (≤ 1e-6) and the
+    rank indicator cos φ = cos 60° = 1/2, far above `RANK_CLASSIFICATION`."""
     params = js.SnakeboardParams.thesis()
     zero = {k: 0.0 for k in C}
     traj = _run(params, formulation, phi=0.9, phidot=0.5, **zero)
@@ -89,13 +92,18 @@ def test_stop_at_singular_mass_matrix(formulation):
     assert np.all(np.isfinite(q[valid])) and np.all(np.isnan(q[~valid]))
     np.testing.assert_allclose(q[valid, 4], 0.9 + 0.5 * ts[valid], rtol=0, atol=1e-12)
     assert abs(float(traj.q_final[4]) - np.pi / 3) <= 1e-6
+    rank, matrix = js.simulation.singularity_indicators(js.Snakeboard(params), traj.q_final)
+    assert abs(float(matrix)) <= 1e-6
+    np.testing.assert_allclose(float(rank), 0.5, atol=1e-6)
 
 
 def test_nonholonomic_stops_at_constraint_rank_loss():
     """Oracle: for the Lagrange–d'Alembert board the φ-equation is 2J₁φ̈ = 0 (neither L nor
     W involves φ̇ or φ), so φ = 1.4 + t; the constraints lose rank at φ = 90°, reached at
     t* = π/2 − 1.4. The run stops with status constraint_rank_loss within 1e-3 s of t*
-    (the det K margin is met just before), and W q̇ = 0 holds to ≤ 1e-8 before the stop."""
+    (the det K margin is met just before), and W q̇ = 0 holds to ≤ 1e-8 before the stop.
+    There the rank indicator cos φ is below `RANK_CLASSIFICATION` (1e-3), which the status
+    reads."""
     params = js.SnakeboardParams.realistic()
     q0 = jnp.array([0.0, 0.0, 0.0, 0.0, 1.4])
     qdot0 = jnp.array([0.0, 0.0, 0.0, 0.0, 1.0])
@@ -108,6 +116,9 @@ def test_nonholonomic_stops_at_constraint_rank_loss():
     np.testing.assert_allclose(q[valid, 4], 1.4 + ts[valid], rtol=0, atol=1e-10)
     np.testing.assert_allclose(np.asarray(traj.constraint_values())[valid], 0.0, atol=1e-8)
     assert abs(np.degrees(float(traj.q_final[4])) - 90.0) < 0.1
+    rank, _ = js.simulation.singularity_indicators(js.Snakeboard(params), traj.q_final)
+    assert abs(float(rank)) < RANK_CLASSIFICATION
+    np.testing.assert_allclose(float(rank), np.cos(float(traj.q_final[4])), rtol=1e-12)
 
 
 Q0 = np.zeros(7)

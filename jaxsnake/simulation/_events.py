@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from ..systems import num_coordinates
 from ._dynamics import singularity_indicators, without_gradient
 
 # Where |indicator| (see `singularity_indicators`) falls below these, a configuration
@@ -132,12 +133,26 @@ def with_stop_time_derivative(dynamics, args, saved_ts, saved_ys, code, N: int, 
     return saves(saved_ts, saved_ys, code, signs, arrays)
 
 
-def status(code, rank_margin, matrix_margin):
+def rank_margin(system, y, N: int, signs):
+    """The first of `singularity_margins`, sign(rank indicator at t0) · rank indicator −
+    tol, alone: all that `status` needs of the final state."""
+    del N  # the rank indicator reads the system's coordinates only
+    n = num_coordinates(system)
+    return signs[0] * system.constraint_rank_indicator(y[:n]) - RANK_TOLERANCE
+
+
+def status(code, rank):
     """The `Trajectory.status` (an index into `STATUS_NAMES`) of an end code and the
-    final state's margins."""
+    final state's `rank_margin`, `rank`.
+
+    Where the event stopped the run, the nearer margin (`singularity_condition`) is zero
+    to the root find's tolerance, so the rank margin tells which set was met: below
+    `RANK_CLASSIFICATION` the constraints lose rank (det K vanishes there too, doubly, so
+    its margin may be the one met first), above it the rank margin is not the zero one and
+    K is singular. (The matrix margin at the stop adds nothing, and its det K is a second
+    LU factorisation of the final state to compile.)"""
     out = jnp.where(code == ENDED_SUCCESSFULLY, 0, 4)
-    near_rank_loss = (rank_margin <= matrix_margin) | (rank_margin < RANK_CLASSIFICATION)
-    event = jnp.where(near_rank_loss, 2, 1)
+    event = jnp.where(rank < RANK_CLASSIFICATION, 2, 1)
     out = jnp.where(code == ENDED_AT_EVENT, event, out)
     out = jnp.where(code == ENDED_AT_MAX_STEPS, 3, out)
     return out.astype(jnp.int32)

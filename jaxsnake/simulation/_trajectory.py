@@ -10,7 +10,7 @@ from .. import mechanics
 from ..inputs import AbstractInput, AbstractTorque, PrescribedShape
 from ..systems import AbstractSystem, coordinate_index, multiplier_names, num_coordinates
 from ._dynamics import model_lagrangian, without_gradient
-from ._events import last_save_index, singularity_margins, status
+from ._events import last_save_index, rank_margin, status
 
 STATUS_NAMES = (
     "success",
@@ -137,11 +137,8 @@ def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Traject
     t_stop = saved_ts[last]
     y_final = saved_ys[last]
     valid = jnp.arange(ts.shape[0]) < last
-    # The status is an integer: no derivative is taken through the final margins.
-    margins = singularity_margins(
-        *without_gradient((system, y_final)), N, problem.signs, o.linear_solver, o.scalarize
-    )
-    end = status(code, *margins)
+    # The status is an integer: no derivative is taken through the final margin.
+    end = status(code, rank_margin(*without_gradient((system, y_final)), N, problem.signs))
     ys = jnp.where(valid[:, None], saved_ys[:-1], problem.y0)
     L = model_lagrangian(system, o.model)
     n = num_coordinates(system)
