@@ -23,11 +23,12 @@ PARAMS = js.SnakeboardParams.thesis()
 TS = jnp.linspace(0.0, 3.0, 7)
 
 
-def _problem(controller=None, phi=0.2, phidot=None, t1=3.0):
+def _problem(controller=None, phi=0.2, phidot=None, t1=3.0, tol=TOL):
     extra = {} if phidot is None else dict(phidot=phidot, c1=0.0, c2=0.0, c4=0.0, c6=0.0, c7=0.0)
     q0, qdot0, _ = js.initial_state_from_momenta(PARAMS, phi=phi, **extra)
     if controller is None:
-        options = js.SimulationOptions(t1=t1, ts=TS * (t1 / 3.0), rtol=TOL, atol=TOL)
+        tol = jnp.asarray(tol)  # an array: every tolerance shares one compiled solve
+        options = js.SimulationOptions(t1=t1, ts=TS * (t1 / 3.0), rtol=tol, atol=tol)
     else:
         options = js.SimulationOptions(t1=t1, ts=TS * (t1 / 3.0), stepsize_controller=controller)
     return js.simulation.make_problem(PARAMS, q0, qdot0, options=options)
@@ -96,17 +97,27 @@ def test_step_bounds_are_times():
     np.testing.assert_allclose(np.asarray(unit.q), np.asarray(in_t.q), rtol=0, atol=1e-12)
 
 
-def test_the_end_state_moves_with_t1_at_its_velocity():
-    """d q(t₁)/dt₁ = q̇(t₁) (the definition of q̇), by reverse mode through the unit time's
-    map, to 1e-9."""
-    problem = _sleigh(1.5, js.PredictiveController(rtol=jnp.asarray(1e-12), atol=jnp.asarray(1e-12)))
+@eqx.filter_jit
+def _with_respect_to_t1(problem):
+    """(d t_stop/dt₁, d q_final/dt₁) by reverse mode through the unit time's map, and
+    (q̇_final, status) of the run: one compilation for both tests below (the same
+    problem structure)."""
 
     def end(t1):
         trajectory = js.simulation.integrate(eqx.tree_at(lambda p: p.options.t1, problem, t1))
-        return trajectory.q_final, trajectory.qdot_final
+        return (trajectory.t_stop, trajectory.q_final), (trajectory.qdot_final, trajectory.status)
 
-    derivative, velocity = jax.jacrev(end, has_aux=True)(jnp.asarray(1.5))
-    np.testing.assert_allclose(np.asarray(derivative), np.asarray(velocity), rtol=0, atol=1e-9)
+    return jax.jacrev(end, has_aux=True)(jnp.asarray(problem.options.t1, float))
+
+
+def test_the_end_state_moves_with_t1_at_its_velocity():
+    """A run that reaches t₁ (the thesis board over 1 s, rtol = atol = 1e-12):
+    d q(t₁)/dt₁ = q̇(t₁) (the definition of q̇) to 1e-9, and d t_stop/dt₁ = 1 (it ends at
+    t₁ exactly)."""
+    (dt_stop, dq_final), (velocity, status) = _with_respect_to_t1(_problem(phi=0.2, t1=1.0, tol=1e-12))
+    assert js.STATUS_NAMES[int(status)] == "success"
+    np.testing.assert_allclose(float(dt_stop), 1.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(dq_final), np.asarray(velocity), rtol=0, atol=1e-9)
 
 
 def test_the_hamilton_jacobi_solve_takes_the_steps_of_the_solve_in_t():
@@ -142,13 +153,8 @@ def test_a_run_that_stopped_does_not_move_with_t1():
     (π/3 − 0.9)/0.5 s, before t₁ = 1 s) stops there whatever t₁, so d t_stop/dt₁ = 0 and
     d q(t_stop)/dt₁ = 0 (to 1e-9, by reverse mode). The saves never made are inf; their
     map back to t must not give a NaN derivative (0 · inf)."""
-    problem = _problem(phi=0.9, phidot=0.5, t1=1.0)
-
-    def stop(t1):
-        trajectory = js.simulation.integrate(eqx.tree_at(lambda p: p.options.t1, problem, t1))
-        return trajectory.t_stop, trajectory.q_final
-
-    assert js.simulation.integrate(problem).status_name == "singular_mass_matrix"
-    dt_stop, dq_final = jax.jacrev(stop)(jnp.asarray(1.0))
+    problem = _problem(phi=0.9, phidot=0.5, t1=1.0, tol=1e-12)
+    (dt_stop, dq_final), (_, status) = _with_respect_to_t1(problem)
+    assert js.STATUS_NAMES[int(status)] == "singular_mass_matrix"
     np.testing.assert_allclose(float(dt_stop), 0.0, atol=1e-9)
     np.testing.assert_allclose(np.asarray(dq_final), 0.0, atol=1e-9)
