@@ -274,7 +274,8 @@ def test_step_limit_gives_finite_masked_loss_and_gradient():
     # the reference's own budget: in unit time (`LoopTime`) its steps are those of the
     # 40 s run scaled, so it may end with one more, of round-off size
     reference = dataclasses.replace(_nonholonomic_torque_case(t1=t_stop)[0], max_steps=512)
-    (_, full), _ = _evaluate(reference, objective, (gait, params, q0, qdot0))
+    # forward only: a reference needs no gradient (a third of the program to compile)
+    full = reference.simulate(gait, system=js.Snakeboard(params), q0=q0, qdot0=qdot0)
     assert full.status_name == "success"
     np.testing.assert_allclose(np.asarray(traj.q_final), np.asarray(full.q_final), atol=1e-7)
 
