@@ -133,10 +133,10 @@ def with_stop_time_derivative(dynamics, args, saved_ts, saved_ys, code, N: int, 
     return saves(saved_ts, saved_ys, code, signs, arrays)
 
 
-def rank_margin(system, y, N: int, signs):
+def rank_margin(system, y, signs):
     """The first of `singularity_margins`, sign(rank indicator at t0) · rank indicator −
-    tol, alone: all that `status` needs of the final state."""
-    del N  # the rank indicator reads the system's coordinates only
+    tol, alone (it reads the system's coordinates, the first n entries of y): all that
+    `status` needs of the final state."""
     n = num_coordinates(system)
     return signs[0] * system.constraint_rank_indicator(y[:n]) - RANK_TOLERANCE
 

@@ -131,14 +131,14 @@ def assemble_trajectory(problem, saved_ts, saved_ys, code, num_steps) -> Traject
     (T + 1,) and `saved_ys` (T + 1, D) in diffrax's layout for `SaveAt(ts=ts, t1=True)`,
     the end `code` (`_events`) and the number of accepted steps."""
     system, control, o = problem.system, problem.control, problem.options
-    dynamics, N, ts = problem.dynamics, problem.dimension, o.ts
+    dynamics, ts = problem.dynamics, o.ts
 
     last = last_save_index(saved_ts)
     t_stop = saved_ts[last]
     y_final = saved_ys[last]
     valid = jnp.arange(ts.shape[0]) < last
     # The status is an integer: no derivative is taken through the final margin.
-    end = status(code, rank_margin(*without_gradient((system, y_final)), N, problem.signs))
+    end = status(code, rank_margin(*without_gradient((system, y_final)), problem.signs))
     ys = jnp.where(valid[:, None], saved_ys[:-1], problem.y0)
     L = model_lagrangian(system, o.model)
     n = num_coordinates(system)
