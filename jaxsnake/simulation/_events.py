@@ -58,15 +58,22 @@ def singularity_condition(system, y, N: int, signs, linear_solver: str = "lu", s
     return jnp.minimum(*singularity_margins(system, y, N, signs, linear_solver, scalarize))
 
 
-def singularity_event(N: int, signs, linear_solver: str = "lu", scalarize: bool = False) -> diffrax.Event:
+def singularity_event(
+    N: int, signs, linear_solver: str = "lu", scalarize: bool = False, locate: bool = True
+) -> diffrax.Event:
     """The diffrax event that stops at the singular sets; its condition reads the system
     from `args[0]`, both without gradient: the stop time's derivative is
-    `with_stop_time_derivative`'s."""
+    `with_stop_time_derivative`'s.
+
+    `locate=False` leaves out the root find: the run then ends at the end of the step in
+    which the condition changed sign, after the same steps. (`simulate` compiles that
+    program first and integrates again with the located event only where it stopped: a
+    root find is about a fifth of a first call's compilation.)"""
 
     def condition(t, y, args, **kwargs):
         return singularity_condition(*without_gradient((args[0], y)), N, signs, linear_solver, scalarize)
 
-    return diffrax.Event(condition, root_finder=SINGULARITY_ROOT_FINDER)
+    return diffrax.Event(condition, root_finder=SINGULARITY_ROOT_FINDER if locate else None)
 
 
 def last_save_index(saved_ts):

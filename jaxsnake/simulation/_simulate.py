@@ -5,6 +5,7 @@ import inspect
 import diffrax
 import equinox as eqx
 
+from .. import mechanics
 from .._programs import cached_program
 from ..inputs import AbstractInput
 from ._events import end_code, singularity_event, with_stop_time_derivative
@@ -18,7 +19,7 @@ from ._problem import (
     problem_from,
 )
 from ._solvers import initial_solver_state, initial_step
-from ._trajectory import Trajectory, assemble_trajectory
+from ._trajectory import STATUS_NAMES, Trajectory, assemble_trajectory
 from ._unit_time import LoopTime
 
 
@@ -77,22 +78,47 @@ def simulate(
     control = control_argument(control, inputs)
     options = SimulationOptions(**options)
     system, q0, qdot0, p0 = checked_arguments(system, q0, qdot0, p0, control, options)
-    trajectory, state = cached_solve_initial_value_problem(
-        system, control, q0, qdot0, p0, options, checks_key(options.times_checked)
-    )
+    args = (system, control, q0, qdot0, p0, options, checks_key(options.times_checked))
+    locate = not defers_the_stop(options, system, control, q0, qdot0, p0)
+    trajectory, state = cached_solve_initial_value_problem(*args, locate)
     check_initial_state(state, options)
+    if not locate and int(trajectory.status) in STOPPED_AT_EVENT:
+        # it met a singular set: the same steps again, with the stop located
+        trajectory, _ = cached_solve_initial_value_problem(*args, True)
     return trajectory
 
 
+# The `Trajectory.status` codes of a run that the singularity event ended.
+STOPPED_AT_EVENT = (STATUS_NAMES.index("singular_mass_matrix"), STATUS_NAMES.index("constraint_rank_loss"))
+
+
+def defers_the_stop(options: SimulationOptions, *arguments) -> bool:
+    """Whether `simulate` integrates first without locating the singularity event's stop
+    (`singularity_event(locate=False)`): where every argument is concrete (the status can
+    be read on the host before returning), the event is on, and no progress meter would
+    show the run twice. A run that does not stop is then the whole answer; one that stops
+    is integrated again with the stop located (the program of `locate=True`, the same
+    steps). Either way the event checks the same condition after every step. `arguments`:
+    the system, control and initial state of the run."""
+    return (
+        options.stop_at_singularity
+        and isinstance(options.progress_meter, diffrax.NoProgressMeter)
+        and mechanics.is_concrete(options, *arguments)
+    )
+
+
 @eqx.filter_jit
-def solve_initial_value_problem(system, control, q0, qdot0, p0, options: SimulationOptions, checks: str):
+def solve_initial_value_problem(
+    system, control, q0, qdot0, p0, options: SimulationOptions, checks: str, locate: bool = True
+):
     """(`Trajectory`, `InitialState`): the initial state of `simulate`'s arguments and the
     integration from it, in one compiled program (one compilation and one cache entry on a
     first call, not two). The caller checks the initial state's diagnostics afterwards
     (`check_initial_state`); where they fail, the trajectory is discarded unread. `checks`
-    is `checks_key(options.times_checked)` (a static key: see `runtime_checks_mode`)."""
+    is `checks_key(options.times_checked)` (a static key: see `runtime_checks_mode`);
+    `locate=False` leaves the singularity event's root find out (`singularity_event`)."""
     state = initial_state(system, control, q0, qdot0, p0, options)
-    return _integrate(problem_from(system, control, state, options), checks), state
+    return _integrate(problem_from(system, control, state, options), checks, locate), state
 
 
 # With its times checked on the host the solve has no host callbacks: its program can be
@@ -111,13 +137,13 @@ def integrate(problem: SimulationProblem) -> Trajectory:
 
 
 @eqx.filter_jit
-def _integrate(problem: SimulationProblem, checks: str) -> Trajectory:
+def _integrate(problem: SimulationProblem, checks: str, locate: bool = True) -> Trajectory:
     del checks  # only a key of the trace cache
     o = problem.options
     dynamics = problem.dynamics
     args = (problem.system, problem.control, o.stabilization)
     event = (
-        singularity_event(problem.dimension, problem.signs, o.linear_solver, o.scalarize)
+        singularity_event(problem.dimension, problem.signs, o.linear_solver, o.scalarize, locate)
         if o.stop_at_singularity
         else None
     )
