@@ -82,7 +82,9 @@ class SimulationOptions(eqx.Module):
       A controller passed in keeps its fields as given (Python floats there are static:
       one compilation per tolerance).
     - `stop_at_singularity`: stop, by a diffrax event located by bisection, where the
-      constraints lose rank or the system matrix (2.27) becomes singular.
+      constraints lose rank or the system matrix (2.27) becomes singular. (`simulate`
+      called on concrete arrays locates the stop only where the run stopped: it
+      integrates again then, with the same steps; see `singularity_event`.)
     - `stabilization`: Baumgarte α ≥ 0 [1/s] of the nonholonomic model.
     - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`), `"schur"` (the
       saddle-point matrices by the Schur complement in elementwise operations, several
