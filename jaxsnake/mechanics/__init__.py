@@ -4,7 +4,8 @@ What lives here: L → mass matrix, Euler–Lagrange terms, momenta, energy (`_l
 the Legendre transform, H and Hamilton's equations (`_hamiltonian`); constraint
 one-forms → L₁ and the Lagrange–d'Alembert solve (`_constrained`), and that solve's
 reverse-mode rule by its adjoint (`_pullback`); Lie brackets (`_lie`); small dense
-linear algebra for batches (`_linalg`); the array checks and the float cast every layer
+linear algebra for batches (`_linalg`); LAPACK's LU solve without its permutation loop
+(`_lu`); the array checks and the float cast every layer
 shares (`_checks`). A new formulation is a new function here.
 
 Nothing here knows of snakeboards, integration or plotting.
@@ -49,6 +50,7 @@ from ._linalg import pivoted_det as pivoted_det
 from ._linalg import pivoted_solve as pivoted_solve
 from ._linalg import schur_solve as schur_solve
 from ._linalg import signed_hadamard_ratio as signed_hadamard_ratio
+from ._lu import lu_solve as lu_solve
 from ._singular import ConstraintClasses as ConstraintClasses
 from ._singular import HessianRank as HessianRank
 from ._singular import SingularSplit as SingularSplit

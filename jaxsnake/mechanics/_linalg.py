@@ -24,8 +24,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 LINEAR_SOLVERS = ("lu", "schur", "pivoted")
-"""Linear solvers of the equations of motion: "lu" (`jnp.linalg.solve`, LAPACK LU with
-partial pivoting, the default), "schur" (`schur_solve`, faster in batches; needs the
+"""Linear solvers of the equations of motion: "lu" (LAPACK's LU with partial pivoting,
+`lu_solve`, the default), "schur" (`schur_solve`, faster in batches; needs the
 leading principal minors of M) and "pivoted" (`pivoted_solve`: LU with partial pivoting
 in elementwise operations, LAPACK's pivots without a LAPACK call; any nonsingular K)."""
 

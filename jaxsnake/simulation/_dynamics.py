@@ -76,12 +76,13 @@ class Dynamics(eqx.Module):
     reverse_rule: bool = eqx.field(static=True, default=False)
 
     def matrix_solve(self, system):
-        """The solve `(K, rhs) -> K⁻¹ rhs` of the model's matrices, or `None` for
-        `jnp.linalg.solve`. Every matrix solved here is [[M, C], [A, 0]] with M the
-        n × n mass matrix of L and a zero trailing block (L₁ is linear in λ̇; prescribed
-        shapes do not act on λ), which "schur" exploits."""
+        """The solve `(K, rhs) -> K⁻¹ rhs` of the model's matrices: "lu" LAPACK's
+        (`mechanics.lu_solve`, the augmented factorisation: no permutation loop). Every
+        matrix solved here is [[M, C], [A, 0]] with M the n × n mass matrix of L and a
+        zero trailing block (L₁ is linear in λ̇; prescribed shapes do not act on λ),
+        which "schur" exploits."""
         if self.linear_solver == "lu":
-            return None
+            return mechanics.lu_solve
         if self.linear_solver == "pivoted":
             return mechanics.pivoted_solve
         n = num_coordinates(system)

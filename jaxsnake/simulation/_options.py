@@ -86,7 +86,7 @@ class SimulationOptions(eqx.Module):
       called on concrete arrays locates the stop only where the run stopped: it
       integrates again then, with the same steps; see `singularity_event`.)
     - `stabilization`: Baumgarte α ≥ 0 [1/s] of the nonholonomic model.
-    - `linear_solver`: `"lu"` (default, `jnp.linalg.solve`), `"schur"` (the
+    - `linear_solver`: `"lu"` (default, LAPACK, `mechanics.lu_solve`), `"schur"` (the
       saddle-point matrices by the Schur complement in elementwise operations, several
       times faster in a batch on CPU; needs non-vanishing leading principal minors of M)
       or `"pivoted"` (LU with partial pivoting in elementwise operations,
