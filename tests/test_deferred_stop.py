@@ -100,3 +100,14 @@ def test_the_unlocated_event_has_no_root_find_and_what_cannot_wait_is_located():
     assert not _simulate.defers_the_stop(meter, system, None, q0, qdot0, None)
     no_event = js.SimulationOptions(**OPTIONS, stop_at_singularity=False)
     assert not _simulate.defers_the_stop(no_event, system, None, q0, qdot0, None)
+
+
+def test_inside_a_callers_trace_of_concrete_arguments_the_stop_is_located():
+    """A caller's `jit` around a `simulate` of arrays it closes over: the state is
+    concrete, the run is traced (its options are made inside the trace), so its status
+    cannot be read before returning; the stop is located all the same. Oracle: the
+    closed-form stop (π/3 − 0.9)/0.5 to 1e-6 (an unlocated run would end at the end of a
+    step, a whole step past it)."""
+    q0, qdot0 = _state(True)
+    t_stop = jax.jit(lambda: js.simulate(PARAMS, q0, qdot0, **OPTIONS).t_stop)()
+    np.testing.assert_allclose(float(t_stop), (np.pi / 3 - 0.9) / 0.5, atol=1e-6)

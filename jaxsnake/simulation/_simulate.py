@@ -82,8 +82,9 @@ def simulate(
     locate = not defers_the_stop(options, system, control, q0, qdot0, p0)
     trajectory, state = cached_solve_initial_value_problem(*args, locate)
     check_initial_state(state, options)
-    if not locate and int(trajectory.status) in STOPPED_AT_EVENT:
-        # it met a singular set: the same steps again, with the stop located
+    if not locate and (not mechanics.is_concrete(trajectory) or int(trajectory.status) in STOPPED_AT_EVENT):
+        # it met a singular set: the same steps again, with the stop located (also where
+        # the status is not concrete after all, inside a caller's trace)
         trajectory, _ = cached_solve_initial_value_problem(*args, True)
     return trajectory
 
