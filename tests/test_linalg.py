@@ -165,3 +165,22 @@ def test_unknown_linear_solver_is_rejected():
     q, qdot, _ = js.initial_state_from_momenta()
     with pytest.raises(ValueError, match="linear_solver"):
         js.simulate(js.SnakeboardParams.thesis(), q, qdot, t1=1.0, linear_solver="qr")
+
+
+def test_lu_solve_equals_lapacks_solve_and_its_derivatives():
+    """`mechanics.lu_solve` (LAPACK's LU of [A | b], no permutation) against
+    `jnp.linalg.solve` on a saddle-point matrix, rows reversed (its zero block then leads
+    the last columns; the pivots reorder rows): the solution to 1e-13 relative, and the Jacobians in A and b (reverse mode, through
+    `custom_linear_solve`'s transposed solve) to 1e-12 relative."""
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(5, 5))
+    W = rng.normal(size=(2, 5))
+    K = jnp.asarray(np.block([[M @ M.T + np.eye(5), W.T], [W, np.zeros((2, 2))]])[::-1])
+    b = jnp.asarray(rng.normal(size=7))
+    x, reference = js.mechanics.lu_solve(K, b), jnp.linalg.solve(K, b)
+    np.testing.assert_allclose(np.asarray(x), np.asarray(reference), rtol=1e-13, atol=0)
+    ours = jax.jacrev(js.mechanics.lu_solve, argnums=(0, 1))(K, b)
+    lapack = jax.jacrev(jnp.linalg.solve, argnums=(0, 1))(K, b)
+    for a, r in zip(ours, lapack, strict=True):
+        scale = np.max(np.abs(np.asarray(r)))
+        np.testing.assert_allclose(np.asarray(a), np.asarray(r), rtol=0, atol=1e-12 * scale)
