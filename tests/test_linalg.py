@@ -169,8 +169,8 @@ def test_unknown_linear_solver_is_rejected():
 
 def test_lu_solve_equals_lapacks_solve_and_its_derivatives():
     """`mechanics.lu_solve` (LAPACK's LU of [A | b], no permutation) against
-    `jnp.linalg.solve` on a saddle-point matrix, rows reversed (its zero block then leads
-    the last columns; the pivots reorder rows): the solution to 1e-13 relative, and the Jacobians in A and b (reverse mode, through
+    `jnp.linalg.solve` on a saddle-point matrix, rows reversed (the pivots reorder rows):
+    the solution to 1e-13 relative, and the Jacobians in A and b (reverse mode, through
     `custom_linear_solve`'s transposed solve) to 1e-12 relative."""
     rng = np.random.default_rng(3)
     M = rng.normal(size=(5, 5))
