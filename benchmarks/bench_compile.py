@@ -11,6 +11,13 @@ with a dense 14 × 14 A, 101 outputs) taken in the same run; for the commands, a
 that imports JAX and diffrax and makes that solve. The reference of every warm figure is
 the case's own cold figure (ratio = cold / warm).
 
+For each call case the table also splits the cold first call by JAX's compile events
+(`jax.monitoring`'s time spans within the call, each phase's intervals merged so that none
+is counted twice; JAX records a trace at the top level only): tracing to jaxprs, lowering
+to MLIR, and XLA's compilation (with the cache warm: the cache's load). What is left is
+the run, Python outside JAX's traces (e.g. `simulate`'s host-side checks) and the
+cache's own reads and writes.
+
 Cases: `simulate` of the thesis problem (2.25) in the Lagrangian and Hamiltonian
 formulations (Dopri8, 1e-8, t ∈ [0, 10], 101 outputs); `simulate` of the nonholonomic
 board under `PrescribedShape(drive_gait())` (defaults, t ∈ [0, 4π]);
@@ -178,6 +185,51 @@ def _gradient():
     return lambda: grad(a)
 
 
+# JAX's compile events, by phase (`jax._src.dispatch`'s names, recorded by `jax.monitoring`)
+PHASE_EVENTS = {
+    "/jax/core/compile/jaxpr_trace_duration": "trace",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+    "/jax/core/compile/backend_compile_duration": "compile",
+}
+PHASES = ("trace", "lower", "compile")
+
+
+def covered(spans) -> float:
+    """The length [s] of the union of the intervals `spans` ((start, end) pairs): time
+    within overlapping or nested intervals counted once."""
+    total, end = 0.0, -float("inf")
+    for a, b in sorted(spans):
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
+
+
+def phases_of(call):
+    """`(out, first, phases)`: `call()`'s result (ready), its wall time [s] and the seconds
+    of it that JAX spent in each of `PHASES` (the union of that phase's event spans that
+    lie within the call)."""
+    import jax
+
+    spans = {phase: [] for phase in PHASES}
+
+    def listener(event, start, end, **kwargs):
+        if event in PHASE_EVENTS:
+            spans[PHASE_EVENTS[event]].append((start, end))
+
+    jax.monitoring.register_event_time_span_listener(listener)
+    try:
+        t0 = time.time()
+        t = time.perf_counter()
+        out = jax.block_until_ready(call())
+        first = time.perf_counter() - t
+        t1 = time.time()
+    finally:
+        jax.monitoring.unregister_event_time_span_listener(listener)
+    inside = {phase: [(a, b) for a, b in s if a >= t0 and b <= t1] for phase, s in spans.items()}
+    return out, first, {phase: covered(s) for phase, s in inside.items()}
+
+
 def _child(case: str) -> None:
     """Set up `case`, then time its first and second calls; prints one JSON line."""
     import jax
@@ -191,13 +243,11 @@ def _child(case: str) -> None:
         gradient=_gradient,
     )[case]
     call = setup()
-    t = time.perf_counter()
-    jax.block_until_ready(call())
-    first = time.perf_counter() - t
+    _, first, phases = phases_of(call)
     t = time.perf_counter()
     jax.block_until_ready(call())
     second = time.perf_counter() - t
-    print(json.dumps(dict(first=first, second=second)))
+    print(json.dumps(dict(first=first, second=second, phases=phases)))
 
 
 # --- the parent: one fresh process per case and cache state ---
@@ -225,8 +275,9 @@ _BARE_PROCESS = (
 )
 
 
-def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> float:
-    """Seconds of the case in a fresh process (its first call, or the whole process)."""
+def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> tuple[float, dict | None]:
+    """Seconds of the case in a fresh process (its first call, or the whole process),
+    and for a call its seconds by phase (`phases_of`; `None` for a command)."""
     env = _env(cache)
     kind = CASES[case][1]
     if kind == "call":
@@ -238,7 +289,8 @@ def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> float:
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
         if proc.returncode != 0:
             raise RuntimeError(f"{case}: {proc.stderr.strip().splitlines()[-1:]}")
-        return json.loads(proc.stdout.strip().splitlines()[-1])["first"]
+        result = json.loads(proc.stdout.strip().splitlines()[-1])
+        return result["first"], result["phases"]
     jaxsnake = [sys.executable, "-m", "jaxsnake"]
     if case == "bare_process":
         cmd = [sys.executable, "-c", _BARE_PROCESS.format(here=str(HERE), cache=str(cache or ""))]
@@ -251,7 +303,7 @@ def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> float:
     wall = time.perf_counter() - t
     if proc.returncode != 0:
         raise RuntimeError(f"{case}: exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}")
-    return wall
+    return wall, None
 
 
 def _child_with_cache(cache: Path) -> str:
@@ -270,13 +322,13 @@ def run(quick: bool = False, timeout: float = 1800.0, cases=None) -> list[dict]:
         cases.insert(0, "bare")
     if any(CASES[c][1] == "command" for c in cases) and COMMAND_REFERENCE not in cases:
         cases.insert(1, COMMAND_REFERENCE)
-    cold, warm = {}, {}
+    cold, warm, phases = {}, {}, {}
     scratch = Path(tempfile.mkdtemp(prefix="bench-compile-"))
     try:
         for case in cases:
             cache = scratch / f"cache-{case}"  # one cache per case: nothing shared between cases
-            cold[case] = _measure(case, cache, scratch / f"out-{case}-cold", timeout)
-            warm[case] = _measure(case, cache, scratch / f"out-{case}-warm", timeout)
+            cold[case], phases[case] = _measure(case, cache, scratch / f"out-{case}-cold", timeout)
+            warm[case], _ = _measure(case, cache, scratch / f"out-{case}-warm", timeout)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
@@ -304,6 +356,11 @@ def run(quick: bool = False, timeout: float = 1800.0, cases=None) -> list[dict]:
             c: round(cold[c] / cold["bare" if CASES[c][1] == "call" else COMMAND_REFERENCE], 2) for c in cases
         },
         warm_over_cold={c: round(warm[c] / cold[c], 3) for c in cases},
+        # the cold first call by phase (`phases_of`), seconds and multiples of the bare solve's
+        cold_phases_s={c: {k: round(v, 3) for k, v in phases[c].items()} for c in cases if phases[c]},
+        cold_phases_over_bare={
+            c: {k: _over(v, phases["bare"][k]) for k, v in phases[c].items()} for c in cases if phases[c]
+        },
     )
     for row in rows:
         row["benchmark"] = "compile"
@@ -311,14 +368,27 @@ def run(quick: bool = False, timeout: float = 1800.0, cases=None) -> list[dict]:
     return rows
 
 
+def _over(value: float, reference: float) -> float | None:
+    return round(value / reference, 2) if reference > 0 else None
+
+
 def _table(rows) -> str:
     info = rows[-1]["info"]
-    lines = [f"{'case':58s} {'cold s':>8s} {'x bare':>7s} {'warm s':>8s} {'warm/cold':>9s}"]
+    phases, over = info["cold_phases_s"], info["cold_phases_over_bare"]
+    lines = [
+        f"{'case':58s} {'cold s':>8s} {'x bare':>7s} {'warm s':>8s} {'warm/cold':>9s}   "
+        + "   ".join(f"{p + ' s (x bare)':>17s}" for p in PHASES)
+    ]
     for case, cold in info["cold_s"].items():
+        split = ""
+        if case in phases:
+            ratio = {p: "-" if over[case][p] is None else over[case][p] for p in PHASES}
+            split = "   " + "   ".join(f"{phases[case][p]:7.2f} ({ratio[p]:>5}x)" for p in PHASES)
         lines.append(
             f"{CASES[case][0][:58]:58s} {cold:8.2f} {info['cold_over_bare'][case]:6.2f}x "
-            f"{info['warm_s'][case]:8.2f} {100 * info['warm_over_cold'][case]:8.0f}%"
+            f"{info['warm_s'][case]:8.2f} {100 * info['warm_over_cold'][case]:8.0f}%" + split
         )
+    lines.append("(phases: the cold first call's tracing, lowering and XLA compilation, by JAX's events)")
     return "\n".join(lines)
 
 
