@@ -14,9 +14,8 @@ the case's own cold figure (ratio = cold / warm).
 For each call case the table also splits the cold first call by JAX's compile events
 (`jax.monitoring`'s time spans within the call, each phase's intervals merged so that none
 is counted twice; JAX records a trace at the top level only): tracing to jaxprs, lowering
-to MLIR, and XLA's compilation (with the cache warm: the cache's load). What is left is
-the run, Python outside JAX's traces (e.g. `simulate`'s host-side checks) and the
-cache's own reads and writes.
+to MLIR, and XLA's compilation. What is left is the run, Python outside JAX's traces
+(e.g. `simulate`'s host-side checks) and the cache's own reads and writes.
 
 Cases: `simulate` of the thesis problem (2.25) in the Lagrangian and Hamiltonian
 formulations (Dopri8, 1e-8, t ∈ [0, 10], 101 outputs); `simulate` of the nonholonomic
