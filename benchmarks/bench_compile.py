@@ -22,7 +22,10 @@ formulations (Dopri8, 1e-8, t ∈ [0, 10], 101 outputs); `simulate` of the nonho
 board under `PrescribedShape(drive_gait())` (defaults, t ∈ [0, 4π]);
 `simulate_batch` of 64 thesis initial conditions on 2 devices with the batch benchmark's
 settings (`bench_batch.py`); one reverse-mode gradient of the drive task
-(`optimize._tasks.task_problem()`, x(4π) by `jax.value_and_grad`); and the commands
+(`optimize._tasks.task_problem()`, x(4π) by `jax.value_and_grad`); the same for the
+bare solve, diffrax's own reverse-mode gradient (`RecursiveCheckpointAdjoint`, of the
+first component at t = 10 with respect to y(0)), the floor against which the gradient's
+ratio is read (the table prints the gradient over it); and the commands
 `jaxsnake thesis --no-figures` and `jaxsnake simulate --preset drive`.
 
     python benchmarks/bench_compile.py            # all cases (several minutes on 2 cores)
@@ -53,18 +56,23 @@ CASES = {
     "drive": ("simulate, nonholonomic, PrescribedShape(drive)", "call"),
     "batch": ("simulate_batch, 64 thesis conditions, 2 devices", "call"),
     "gradient": ("value_and_grad of the drive task x(4pi)", "call"),
+    "bare_gradient": ("diffrax's own value_and_grad of the bare solve", "call"),
     "bare_process": ("process: import jax, diffrax + the bare solve", "command"),
     "thesis_command": ("jaxsnake thesis --no-figures", "command"),
     "simulate_command": ("jaxsnake simulate --preset drive", "command"),
 }
 QUICK = ("bare", "lagrangian")
+# cases that import diffrax alone (no jaxsnake)
+DIFFRAX_ONLY = ("bare", "bare_gradient")
 COMMAND_REFERENCE = "bare_process"
 
 
 # --- the cases, run inside a fresh child process ---
 
 
-def _bare():
+def _bare_solve(adjoint=None):
+    """`(solve, y0)`: the bare solve as a function of its initial state (`adjoint` as
+    diffrax's `diffeqsolve` takes it; its default where `None`)."""
     import diffrax
     import jax
     import jax.numpy as jnp
@@ -74,8 +82,8 @@ def _bare():
     rng = np.random.default_rng(0)
     A = jnp.asarray(rng.normal(size=(14, 14)) / np.sqrt(14))
     b = jnp.asarray(rng.normal(size=14))
+    extra = {} if adjoint is None else dict(adjoint=adjoint)
 
-    @jax.jit
     def solve(y0):
         term = diffrax.ODETerm(lambda t, y, args: jnp.tanh(args[0] @ y) + jnp.sin(t) * args[1])
         sol = diffrax.diffeqsolve(
@@ -88,11 +96,31 @@ def _bare():
             args=(A, b),
             saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, 10.0, 101)),
             stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-8),
+            **extra,
         )
         return sol.ys
 
-    y0 = jnp.asarray(rng.normal(size=14))
+    return solve, jnp.asarray(rng.normal(size=14))
+
+
+def _bare():
+    import jax
+
+    solve, y0 = _bare_solve()
+    solve = jax.jit(solve)
     return lambda: solve(y0)
+
+
+def _bare_gradient():
+    """diffrax's own reverse-mode gradient of the bare solve (`RecursiveCheckpointAdjoint`,
+    its default, as the drive task's gradient uses): the first component at t = 10 with
+    respect to the initial state. What the gradient case's ratio is to be read against."""
+    import diffrax
+    import jax
+
+    solve, y0 = _bare_solve(diffrax.RecursiveCheckpointAdjoint())
+    grad = jax.jit(jax.value_and_grad(lambda y: solve(y)[-1, 0]))
+    return lambda: grad(y0)
 
 
 def _thesis_state():
@@ -240,6 +268,7 @@ def _child(case: str) -> None:
         drive=_drive,
         batch=_batch,
         gradient=_gradient,
+        bare_gradient=_bare_gradient,
     )[case]
     call = setup()
     _, first, phases = phases_of(call)
@@ -280,9 +309,9 @@ def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> tuple[
     env = _env(cache)
     kind = CASES[case][1]
     if kind == "call":
-        if case == "bare" and cache is not None:
+        if case in DIFFRAX_ONLY and cache is not None:
             # diffrax alone does not know JAXSNAKE_CACHE_DIR: the child sets JAX's cache
-            cmd = [sys.executable, "-c", _child_with_cache(cache)]
+            cmd = [sys.executable, "-c", _child_with_cache(cache, case)]
         else:
             cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case]
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
@@ -305,12 +334,12 @@ def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> tuple[
     return wall, None
 
 
-def _child_with_cache(cache: Path) -> str:
+def _child_with_cache(cache: Path, case: str = "bare") -> str:
     return (
         "import sys, jax; "
         f"jax.config.update('jax_compilation_cache_dir', {str(cache)!r}); "
         "jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.1); "
-        f"sys.argv = ['bench_compile', '--child', 'bare']; sys.path.insert(0, {str(HERE)!r}); "
+        f"sys.argv = ['bench_compile', '--child', {case!r}]; sys.path.insert(0, {str(HERE)!r}); "
         "import bench_compile; bench_compile.main()"
     )
 
@@ -361,6 +390,9 @@ def run(quick: bool = False, timeout: float = 1800.0, cases=None) -> list[dict]:
             c: {k: _over(v, phases["bare"][k]) for k, v in phases[c].items()} for c in cases if phases[c]
         },
     )
+    if "gradient" in cold and "bare_gradient" in cold:
+        # the gradient against diffrax's own gradient of the bare solve, cold
+        info["gradient_over_bare_gradient"] = round(cold["gradient"] / cold["bare_gradient"], 2)
     for row in rows:
         row["benchmark"] = "compile"
     rows.append(dict(benchmark="compile", figure="info", info=info))
@@ -388,6 +420,9 @@ def _table(rows) -> str:
             f"{info['warm_s'][case]:8.2f} {100 * info['warm_over_cold'][case]:8.0f}%" + split
         )
     lines.append("(phases: the cold first call's tracing, lowering and XLA compilation, by JAX's events)")
+    if "gradient_over_bare_gradient" in info:
+        ratio = info["gradient_over_bare_gradient"]
+        lines.append(f"the gradient, cold: {ratio:.2f}x diffrax's own gradient of the bare solve")
     return "\n".join(lines)
 
 
