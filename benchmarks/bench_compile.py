@@ -298,7 +298,7 @@ _BARE_PROCESS = (
     "import sys, jax; sys.path.insert(0, {here!r}); import bench_compile as b; "
     "d = {cache!r}; "
     "d and jax.config.update('jax_compilation_cache_dir', d); "
-    "d and jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.1); "
+    "d and jax.config.update('jax_persistent_cache_min_compile_time_secs', {min_time!r}); "
     "jax.block_until_ready(b._bare()())"
 )
 
@@ -321,7 +321,8 @@ def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> tuple[
         return result["first"], result["phases"]
     jaxsnake = [sys.executable, "-m", "jaxsnake"]
     if case == "bare_process":
-        cmd = [sys.executable, "-c", _BARE_PROCESS.format(here=str(HERE), cache=str(cache or ""))]
+        code = _BARE_PROCESS.format(here=str(HERE), cache=str(cache or ""), min_time=_min_compile_time())
+        cmd = [sys.executable, "-c", code]
     elif case == "thesis_command":
         cmd = jaxsnake + ["thesis", "--no-figures", "--no-progress", "--out", str(out)]
     else:
@@ -334,11 +335,19 @@ def _measure(case: str, cache: Path | None, out: Path, timeout: float) -> tuple[
     return wall, None
 
 
+def _min_compile_time() -> float:
+    """The threshold jaxsnake's cache writes entries from (for the diffrax-only children,
+    which must not import jaxsnake: its import sets XLA's flags)."""
+    from jaxsnake._cache import MIN_COMPILE_TIME_SECS
+
+    return MIN_COMPILE_TIME_SECS
+
+
 def _child_with_cache(cache: Path, case: str = "bare") -> str:
     return (
         "import sys, jax; "
         f"jax.config.update('jax_compilation_cache_dir', {str(cache)!r}); "
-        "jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.1); "
+        f"jax.config.update('jax_persistent_cache_min_compile_time_secs', {_min_compile_time()!r}); "
         f"sys.argv = ['bench_compile', '--child', {case!r}]; sys.path.insert(0, {str(HERE)!r}); "
         "import bench_compile; bench_compile.main()"
     )

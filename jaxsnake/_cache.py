@@ -31,9 +31,11 @@ from pathlib import Path
 ENV_VAR = "JAXSNAKE_CACHE_DIR"
 OFF_VALUES = ("off", "0", "false", "no", "none", "")
 
-# Entries that took less than this to compile are not written: most of them are
-# single-operation kernels of eager code, cheaper to compile than to look up.
-MIN_COMPILE_TIME_SECS = 0.1
+# Every entry is written, the small programs of eager code included: on XLA:CPU even a
+# single operation takes tens of milliseconds to compile, and about 2 ms to load (669
+# small programs: 25-26 s compiled, 1.6 s loaded; 2026-12-25). With JAX's default (1 s)
+# or 0.1 s, a warm process compiled all of them again.
+MIN_COMPILE_TIME_SECS = 0.0
 
 _enabled_path: Path | None = None
 

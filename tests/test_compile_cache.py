@@ -25,10 +25,18 @@ RUN = textwrap.dedent(
     import sys
     from jax import monitoring
     traced = set()  # the functions JAX traces in this process
+    # the programs XLA compiles: JAX's compile event also times each load from the cache
+    events = dict(compile=0, hit=0)
     def listen(event, _, **kw):
         if event.endswith("jaxpr_trace_duration"):
             traced.add(kw.get("fun_name"))
+        if event.endswith("backend_compile_duration"):
+            events["compile"] += 1
+    def count(event, **kw):
+        if event == "/jax/compilation_cache/cache_hits":
+            events["hit"] += 1
     monitoring.register_event_duration_secs_listener(listen)
+    monitoring.register_event_listener(count)
     import jax.numpy as jnp
     import numpy as np
     import jaxsnake as js
@@ -40,6 +48,7 @@ RUN = textwrap.dedent(
     np.savez(sys.argv[1], q=np.asarray(traj.q), qdot=np.asarray(traj.qdot), p=np.asarray(traj.p),
              t_stop=np.asarray(traj.t_stop), num_steps=np.asarray(traj.num_steps))
     print("TRACED", sorted(map(str, traced)))
+    print("COMPILED", events["compile"] - events["hit"])
     """
 )
 
@@ -53,8 +62,6 @@ def _env(tmp_path, cache=None, **extra):
         HOME=str(tmp_path / "home"),
         XDG_CACHE_HOME=str(tmp_path / "xdg"),
         JAX_PLATFORMS="cpu",
-        # small test programs compile fast: cache every entry
-        JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
         **extra,
     )
     if cache is not None:
@@ -98,6 +105,11 @@ def _traced(proc) -> str:
     return next(line for line in proc.stdout.splitlines() if line.startswith("TRACED"))
 
 
+def _compiled(proc) -> int:
+    """How many programs XLA compiled in the run (JAX's compile events; loads have none)."""
+    return int(next(line for line in proc.stdout.splitlines() if line.startswith("COMPILED")).split()[1])
+
+
 EXPORT = "export_solve_initial_value_problem"  # the trace of the solve for its program
 
 
@@ -137,6 +149,8 @@ def test_cached_results_equal_uncached_bit_for_bit_and_survive_corrupt_entries(t
     assert _files_under(tmp_path / "xdg") == [] and _files_under(tmp_path / "home") == []
     warm = _run(tmp_path, tmp_path / "warm.npz", cache=cache)
     assert EXPORT not in _traced(warm), _traced(warm)
+    # every program was loaded, the single operations of eager code included
+    assert _compiled(cold) > 0 and _compiled(warm) == 0, (_compiled(cold), _compiled(warm))
     assert _entries(cache).keys() == written.keys() and _programs(cache) == programs
     # corrupt every entry: garbage in some, truncated others
     for i, name in enumerate(sorted(written)):
