@@ -21,6 +21,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -619,6 +620,35 @@ def test_a_swallowed_sigint_is_silent_and_still_refuses_the_commit(tmp_path, mon
             out.commit()
     assert reported == [] and sys.unraisablehook is hook
     assert snapshot(d) == before
+
+
+@pytest.mark.parametrize("previous", [True, False], ids=["previous_run", "new_folder"])
+def test_sigint_as_the_staging_folder_appears_leaves_the_previous_state(tmp_path, monkeypatch, previous):
+    """Oracle: the folder's bytes before and after a SIGINT that arrives the moment the
+    staging folder exists (what `test_sigint_leaves_the_previous_output` waits for, before
+    the command has entered its `with`): unchanged, no staging folder left, a folder the run
+    created removed again, and the interrupt is the one "left as it was"."""
+    d = tmp_path / "d"
+    if previous:
+        fake_run(d, "thesis", {"a.csv": "old"})
+    before = snapshot(d)
+    real_mkdtemp = tempfile.mkdtemp
+    sent = []
+
+    def mkdtemp(*args, **kwargs):
+        path = real_mkdtemp(*args, **kwargs)
+        sent.append(path)
+        os.kill(os.getpid(), signal.SIGINT)
+        return path
+
+    monkeypatch.setattr(output.tempfile, "mkdtemp", mkdtemp)
+    args = argparse.Namespace(out=str(d), force=False, argv=None)
+    entered = []
+    with pytest.raises(KeyboardInterrupt, match="was left as it was"):
+        with output.OutputDir.open(args, "thesis"):
+            entered.append(True)
+    assert sent and not Path(sent[0]).exists() and entered == []
+    assert snapshot(d) == before and (d.exists() == previous)
 
 
 def test_sigint_during_the_swap_is_held_until_it_is_complete(tmp_path, monkeypatch):

@@ -8,9 +8,11 @@
 
 The rules, in the order they apply:
 
-1. **Checked first.** `open` runs before the command computes anything. `--out` naming an
-   existing file, or a folder that cannot be created or written (e.g. `/proc/x`), is a
-   `UsageError` (exit status 2, one line).
+1. **Checked first.** `open` and entering its `with` run before the command computes
+   anything. `--out` naming an existing file, or a folder that cannot be created or written
+   (e.g. `/proc/x`), is a `UsageError` (exit status 2, one line). The staging folder is
+   made on entering the `with`, once SIGINT is handled, so an interrupt never leaves it
+   behind.
 2. **Nothing of the user's is replaced without `--force`.** A missing or empty folder is
    written. A folder that holds only the outputs of an earlier run of the *same* command
    (its `manifest.json`, and files whose sizes and SHA-256 still match it) is rewritten: a
@@ -161,10 +163,11 @@ class OutputDir:
 
     @classmethod
     def open(cls, args, command: str) -> "OutputDir":
-        """Check `args.out` (and `args.force`) for `command` and make the staging folder.
+        """Check `args.out` (and `args.force`) for `command`; the folder is staged when
+        the `with` is entered (`_stage`).
 
-        **Raises:** `UsageError` (exit 2) for a file, an unwritable path, or a non-empty
-        folder that is not this command's own output, without `--force`."""
+        **Raises:** `UsageError` (exit 2) for a file or a non-empty folder that is not this
+        command's own output, without `--force` (an unwritable path: on entering)."""
         from . import UsageError
 
         dest = Path(args.out)
@@ -187,20 +190,29 @@ class OutputDir:
                         f"or that changed since ({shown})"
                     )
                 raise UsageError(f"--out {dest} {what}; use --force to write there anyway, or another folder")
-        try:
-            missing = []
-            p = dest
-            while not (p.exists() or p.is_symlink()):
-                missing.append(p)
-                p = p.parent
-            for folder in reversed(missing):
-                folder.mkdir()
-                out.created.append(folder)
-            out.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=dest))
-        except OSError as err:
-            out._cleanup()
-            raise UsageError(f"--out {dest} is not writable: {err.strerror or err}") from None
         return out
+
+    def _stage(self) -> None:
+        """Make the missing folders of `dest` and the staging folder inside it, with
+        SIGINT held until each is recorded (and so removed again on failure).
+
+        **Raises:** `UsageError` (exit 2) where they cannot be made."""
+        from . import UsageError
+
+        try:
+            with _sigint_held():
+                missing = []
+                p = self.dest
+                while not (p.exists() or p.is_symlink()):
+                    missing.append(p)
+                    p = p.parent
+                for folder in reversed(missing):
+                    folder.mkdir()
+                    self.created.append(folder)
+                self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.dest))
+        except OSError as err:
+            self._cleanup()
+            raise UsageError(f"--out {self.dest} is not writable: {err.strerror or err}") from None
 
     def __truediv__(self, name: str) -> Path:
         if self.staging is None or self.committed:
@@ -227,6 +239,13 @@ class OutputDir:
 
             self.previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
             self.previous_handler = signal.signal(signal.SIGINT, interrupted)
+        # Staged only once the handler is in place: a SIGINT between the staging folder's
+        # creation and `__enter__` left that folder behind, with a bare "interrupted".
+        try:
+            self._stage()
+        except BaseException:
+            if not self.__exit__(*sys.exc_info()):
+                raise
         return self
 
     def __exit__(self, kind, err, tb):
