@@ -7,9 +7,13 @@ second process with that cache warm. A case's figure is the time of its first ca
 trace, lowering, compilation and run; imports not included), or for a whole command the
 wall time of the process. The reference of every cold figure is the same measurement of a
 bare `diffrax.diffeqsolve` (Dopri8, PID at rtol = atol = 1e-8, y' = tanh(A y) + sin(t) b
-with a dense 14 × 14 A, 101 outputs) taken in the same run; for the commands, a process
-that imports JAX and diffrax and makes that solve. The reference of every warm figure is
-the case's own cold figure (ratio = cold / warm).
+with a dense 14 × 14 A, 101 outputs), made in a fresh process (its own empty cache) started
+just before the case's; for the commands, a process that imports JAX and diffrax and makes
+that solve. Pairing each case with a reference seconds apart matters here: the machine's
+speed drifts by up to 1.7× within minutes, and the bare solve's own first call has ranged
+from 1.17 to 2.0 s between runs. `--rounds N` repeats everything and reports medians: of each
+case's seconds, and of its paired ratios. The reference of every warm figure is the case's
+own cold figure (ratio = cold / warm).
 
 For each call case the table also splits the cold first call by JAX's compile events
 (`jax.monitoring`'s time spans within the call, each phase's intervals merged so that none
@@ -30,6 +34,7 @@ ratio is read (the table prints the gradient over it); and the commands
 
     python benchmarks/bench_compile.py            # all cases (several minutes on 2 cores)
     python benchmarks/bench_compile.py --quick    # the bare solve and simulate (Lagrangian)
+    python benchmarks/bench_compile.py --rounds 3 # medians of three rounds
     python benchmarks/bench_compile.py --json     # rows for `jaxsnake bench`
 """
 
@@ -38,6 +43,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -353,59 +359,125 @@ def _child_with_cache(cache: Path, case: str = "bare") -> str:
     )
 
 
-def run(quick: bool = False, timeout: float = 1800.0, cases=None) -> list[dict]:
+def _reference(case: str) -> str:
+    """The reference case of `case`: the bare solve for a call, the bare process for a
+    command."""
+    return "bare" if CASES[case][1] == "call" else COMMAND_REFERENCE
+
+
+def run(quick: bool = False, timeout: float = 1800.0, cases=None, rounds: int = 1) -> list[dict]:
+    """Measure `cases` (all, or `QUICK`) in `rounds` rounds.
+
+    In each round every case's cold process comes right after a cold process of its
+    reference (`_reference`), so that each ratio compares two processes started seconds
+    apart. This machine's speed drifts by up to 1.7x within minutes (issue 9), and a
+    reference measured once at the start of a run was minutes older than the cases after it.
+    A case's figures are the medians over the rounds: its cold and warm seconds, its ratio
+    (each round's cold over that round's paired reference) and its phases. A reference's own
+    cold figure is the median of all its paired runs."""
+    if rounds < 1:
+        raise ValueError(f"rounds must be at least 1, got {rounds}")
     cases = list(cases or (QUICK if quick else CASES))
     if "bare" not in cases:
         cases.insert(0, "bare")
     if any(CASES[c][1] == "command" for c in cases) and COMMAND_REFERENCE not in cases:
         cases.insert(1, COMMAND_REFERENCE)
-    cold, warm, phases = {}, {}, {}
+    references = [c for c in cases if c in ("bare", COMMAND_REFERENCE)]
+    measured = [c for c in cases if c not in references]
+    cold = {c: [] for c in cases}
+    warm = {c: [] for c in cases}
+    phases = {c: [] for c in cases}
+    ratio = {c: [] for c in cases}
+    phase_ratio = {c: [] for c in cases}
     scratch = Path(tempfile.mkdtemp(prefix="bench-compile-"))
     try:
-        for case in cases:
-            cache = scratch / f"cache-{case}"  # one cache per case: nothing shared between cases
-            cold[case], phases[case] = _measure(case, cache, scratch / f"out-{case}-cold", timeout)
-            warm[case], _ = _measure(case, cache, scratch / f"out-{case}-warm", timeout)
+        for r in range(rounds):
+            for ref in references:  # the reference's own warm figure, once a round
+                cache = scratch / f"cache-{ref}-{r}"
+                t, ph = _measure(ref, cache, scratch / f"out-{ref}-{r}-cold", timeout)
+                cold[ref].append(t)
+                phases[ref].append(ph)
+                warm[ref].append(_measure(ref, cache, scratch / f"out-{ref}-{r}-warm", timeout)[0])
+            for case in measured:
+                ref = _reference(case)
+                # one cache per process pair: nothing shared between cases or rounds
+                ref_cache = scratch / f"cache-{case}-{r}-ref"
+                ref_cold, ref_phases = _measure(ref, ref_cache, scratch / f"out-{case}-{r}-ref", timeout)
+                cold[ref].append(ref_cold)
+                phases[ref].append(ref_phases)
+                cache = scratch / f"cache-{case}-{r}"
+                t, ph = _measure(case, cache, scratch / f"out-{case}-{r}-cold", timeout)
+                cold[case].append(t)
+                phases[case].append(ph)
+                ratio[case].append(t / ref_cold)
+                if ph:
+                    phase_ratio[case].append({k: _over(v, ref_phases[k]) for k, v in ph.items()})
+                warm[case].append(_measure(case, cache, scratch / f"out-{case}-{r}-warm", timeout)[0])
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
+    med = {c: _median(cold[c]) for c in cases}
+    med_warm = {c: _median(warm[c]) for c in cases}
+    exact = {c: (1.0 if c in references else _median(ratio[c])) for c in cases}
+    over = {c: round(x, 2) for c, x in exact.items()}
     rows = []
     for case in cases:
         name, kind = CASES[case]
-        ref_case = "bare" if kind == "call" else COMMAND_REFERENCE
         ref_name = "bare diffrax, first call" if kind == "call" else "bare diffrax, whole process"
-        if case not in ("bare", COMMAND_REFERENCE):
+        if case not in references:
+            # the reference chosen so that value / reference is the median paired ratio
             rows.append(
-                dict(figure=f"{name}: cold", value=cold[case], unit="s", reference=cold[ref_case],
-                     reference_name=ref_name + " (cold)", better="lower")
+                dict(figure=f"{name}: cold", value=med[case], unit="s", reference=med[case] / exact[case],
+                     reference_name=ref_name + " (cold, paired)", better="lower")
             )  # fmt: skip
         rows.append(
-            dict(figure=f"{name}: cache warm", value=warm[case], unit="s", reference=cold[case],
+            dict(figure=f"{name}: cache warm", value=med_warm[case], unit="s", reference=med[case],
                  reference_name="the same, cold", better="lower")
         )  # fmt: skip
     info = dict(
         machine=f"{platform.machine()}, {os.cpu_count()} cores, CPU",
-        cold_s={c: round(cold[c], 3) for c in cases},
-        warm_s={c: round(warm[c], 3) for c in cases},
+        rounds=rounds,
+        cold_s={c: round(med[c], 3) for c in cases},
+        warm_s={c: round(med_warm[c], 3) for c in cases},
+        # every run, for the spread
+        cold_runs_s={c: [round(t, 3) for t in cold[c]] for c in cases},
         # the issue's convention: multiples of the bare solve (targets: simulate <= 2x,
         # batch and gradient <= 4x) and warm as a fraction of cold (targets 25%, 40%)
-        cold_over_bare={
-            c: round(cold[c] / cold["bare" if CASES[c][1] == "call" else COMMAND_REFERENCE], 2) for c in cases
+        cold_over_bare=over,
+        cold_over_bare_runs={c: [round(x, 2) for x in ratio[c]] for c in measured},
+        warm_over_cold={c: round(med_warm[c] / med[c], 3) for c in cases},
+        # the cold first call by phase (`phases_of`), seconds and multiples of the paired
+        # bare solve's, medians over the rounds
+        cold_phases_s={
+            c: {k: round(_median([p[k] for p in phases[c]]), 3) for k in PHASES}
+            for c in cases
+            if phases[c][0]
         },
-        warm_over_cold={c: round(warm[c] / cold[c], 3) for c in cases},
-        # the cold first call by phase (`phases_of`), seconds and multiples of the bare solve's
-        cold_phases_s={c: {k: round(v, 3) for k, v in phases[c].items()} for c in cases if phases[c]},
         cold_phases_over_bare={
-            c: {k: _over(v, phases["bare"][k]) for k, v in phases[c].items()} for c in cases if phases[c]
+            c: {k: _median_or_none([p[k] for p in phase_ratio[c]]) for k in PHASES}
+            for c in cases
+            if phase_ratio[c]
         },
     )
+    info["cold_phases_over_bare"]["bare"] = {k: 1.0 for k in PHASES}
     if "gradient" in cold and "bare_gradient" in cold:
-        # the gradient against diffrax's own gradient of the bare solve, cold
-        info["gradient_over_bare_gradient"] = round(cold["gradient"] / cold["bare_gradient"], 2)
+        # the gradient against diffrax's own gradient of the bare solve, cold, round by round
+        info["gradient_over_bare_gradient"] = round(
+            _median([g / b for g, b in zip(cold["gradient"], cold["bare_gradient"], strict=True)]), 2
+        )
     for row in rows:
         row["benchmark"] = "compile"
     rows.append(dict(benchmark="compile", figure="info", info=info))
     return rows
+
+
+def _median(values) -> float:
+    return float(statistics.median(values))
+
+
+def _median_or_none(values) -> float | None:
+    values = [v for v in values if v is not None]
+    return round(_median(values), 2) if values else None
 
 
 def _over(value: float, reference: float) -> float | None:
@@ -429,6 +501,13 @@ def _table(rows) -> str:
             f"{info['warm_s'][case]:8.2f} {100 * info['warm_over_cold'][case]:8.0f}%" + split
         )
     lines.append("(phases: the cold first call's tracing, lowering and XLA compilation, by JAX's events)")
+    lines.append(
+        "(x bare: each cold process over a bare one started just before it"
+        + (f"; medians of {info['rounds']} rounds)" if info["rounds"] > 1 else ")")
+    )
+    if info["rounds"] > 1:
+        for case, runs in info["cold_over_bare_runs"].items():
+            lines.append(f"  {case}: x bare by round " + ", ".join(f"{x:.2f}" for x in runs))
     if "gradient_over_bare_gradient" in info:
         ratio = info["gradient_over_bare_gradient"]
         lines.append(f"the gradient, cold: {ratio:.2f}x diffrax's own gradient of the bare solve")
@@ -441,12 +520,15 @@ def main(argv=None):
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON line")
     parser.add_argument("--cases", nargs="*", choices=list(CASES), help="run these cases only")
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per process")
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="repeat every measurement; medians over the rounds (default 1)"
+    )
     parser.add_argument("--child", choices=list(CASES), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         _child(args.child)
         return
-    rows = run(quick=args.quick, timeout=args.timeout, cases=args.cases)
+    rows = run(quick=args.quick, timeout=args.timeout, cases=args.cases, rounds=args.rounds)
     if args.json:
         print(_table(rows), file=sys.stderr)
         print(json.dumps(rows))
