@@ -106,7 +106,8 @@ def _traced(proc) -> str:
 
 
 def _compiled(proc) -> int:
-    """How many programs XLA compiled in the run (JAX's compile events; loads have none)."""
+    """How many programs XLA compiled in the run: JAX's compile events less its cache hits
+    (JAX times each load from the cache as a compile event too)."""
     return int(next(line for line in proc.stdout.splitlines() if line.startswith("COMPILED")).split()[1])
 
 

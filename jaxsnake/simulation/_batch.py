@@ -73,9 +73,9 @@ and 72 s)."""
 
 PREPARE_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
 """XLA's options for the batch's initial states (`_prepare`), a program that runs once a
-call, for a few microseconds an element: without LLVM's optimisations it compiles in
-about 0.2 s instead of 0.4 s (64 thesis conditions; its run took 0.15–0.19 ms either
-way), a twentieth of the batch benchmark's first call."""
+call, for a few microseconds an element: without LLVM's optimisations the whole step took
+0.53–0.57 s instead of 0.61–0.89 s of the batch benchmark's first call (64 thesis
+conditions; its run 0.15–0.19 ms either way)."""
 
 
 CPU_STATE_MULTIPLE = 4
