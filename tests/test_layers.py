@@ -23,6 +23,7 @@ LAYER = {
     "_version": 0,
     "_cache": 0,  # JAX's persistent compilation cache: jax only
     "_xla": 0,  # XLA:CPU's loop kernels (XLA_FLAGS at import): jax only
+    "_run_once": -1,  # the compiler options of programs that run once (mechanics uses it): jax only
     "_programs": 0.5,  # traced programs kept beside the compilation cache: jax, equinox, _cache, _files
     "mechanics": 0,
     "inputs": 1,

@@ -2,11 +2,13 @@
 primary constraints (1.79), H₀ (1.81), Poisson and Dirac brackets, classes, Güler's
 iteration and its errors. Each test names its oracle."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxsnake import _run_once as run_once
 from jaxsnake import analysis, mechanics, systems
 
 B, K = 2.0, 1.0
@@ -84,6 +86,24 @@ def test_landau_analysis(landau):
     assert g.classes.classes == ("second", "second") and g.classes.rank == 2
     assert float(g.classes.matrix[0, 1]) == pytest.approx(B, abs=1e-12)
     assert g.fixed_times == (0, 1) and g.free_times == ()
+
+
+def test_the_analysis_compiled_to_run_once_equals_the_optimised_one(landau, monkeypatch):
+    """Oracle: the same analysis with its programs compiled with XLA's default options
+    (LLVM's optimisations; `jaxsnake._run_once` compiles them without): the same
+    generations, classes and fixed times, and every array equal to round-off (≤ 1e-13 of
+    its scale)."""
+    s, g = landau
+    monkeypatch.setattr(run_once, "COMPILER_OPTIONS", {})
+    q, qdot = s.initial_state()
+    optimised = mechanics.guler_system(s.lagrangian, q, qdot)
+    assert [x.indices for x in optimised.generations] == [x.indices for x in g.generations]
+    assert optimised.classes.classes == g.classes.classes and optimised.fixed_times == g.fixed_times
+    pairs = zip(jax.tree.leaves(g), jax.tree.leaves(optimised), strict=True)
+    arrays = [(a, b) for a, b in pairs if eqx.is_array(a)]
+    assert len(arrays) >= 5
+    for a, b in arrays:
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * (1.0 + float(np.max(np.abs(b), initial=0.0))))
 
 
 def test_gauge_canonical_hamiltonian_and_independence_of_qdot_mu():

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._run_once import run_once_jit
 from ._lagrangian import Lagrangian, momenta
 from ._singular import (
     RANK_RTOL,
@@ -138,7 +139,7 @@ def _generation_stats(L, split, constraints, primary, H0, n):
         d = J[:, :n] @ tq.T + J[:, n:] @ tp.T  # (m, 1 + r): h, then the columns of C
         return value, J, d[:, 1:], d[:, 0]
 
-    return jax.jit(jax.vmap(one))
+    return run_once_jit(jax.vmap(one))
 
 
 def _classes(J, n: int, rtol: float, atol: float) -> ConstraintClasses:
@@ -313,7 +314,7 @@ def guler_system(
         raise ValueError(f"max_generations must be a positive integer, got {max_generations!r}")
     hr = hessian_rank(L, q, qdot, rtol=rtol)
     split = singular_split(L, q, qdot, singular, rtol=rtol, rank=hr)
-    p = jax.jit(lambda q_, v_: momenta(L, q_, v_))(q, qdot)
+    p = run_once_jit(lambda q_, v_: momenta(L, q_, v_))(q, qdot)
     x0 = jnp.concatenate([q, p])
     r = len(split.singular)
     H0 = canonical_hamiltonian(L, split)
@@ -338,7 +339,7 @@ def guler_system(
 
     # Constant rank near the state: the Schur complement of W_aa vanishes at nearby q.
     near = q + 0.1 * (1.0 + float(jnp.max(jnp.abs(q)))) * jnp.asarray(rng.standard_normal((4, n)))
-    S = np.asarray(jax.jit(jax.vmap(lambda q_: schur_complement(L, split, q_)))(near))
+    S = np.asarray(run_once_jit(jax.vmap(lambda q_: schur_complement(L, split, q_)))(near))
     if np.max(np.abs(S)) > 1e3 * rtol * schur_scale:
         raise ValueError(
             "the rank of the Hessian (1.78) is not constant near this state (the Schur complement "
@@ -348,7 +349,7 @@ def guler_system(
 
     for generation in range(1, max_generations + 1):
         current = _concat(tuple(functions))
-        project = jax.jit(jax.vmap(lambda x_, c=current: _project(c, n, x_)))
+        project = run_once_jit(jax.vmap(lambda x_, c=current: _project(c, n, x_)))
         starts = [x0] + [x0 + 0.1 * scale * jnp.asarray(rng.standard_normal(2 * n)) for _ in range(samples)]
         points, residuals = project(jnp.stack(starts))
         residuals = np.asarray(residuals)

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._run_once import run_once_jit
 from ._checks import is_concrete
 from ._lagrangian import Lagrangian
 
@@ -80,7 +81,7 @@ def hessian_rank(
     **Raises:** `ValueError` if L is not scalar or the state is not finite.
     """
     check_lagrangian(L, q, qdot)
-    W = np.asarray(jax.jit(jax.hessian(L, argnums=1))(jnp.asarray(q), jnp.asarray(qdot)))
+    W = np.asarray(run_once_jit(jax.hessian(L, argnums=1))(jnp.asarray(q), jnp.asarray(qdot)))
     if not np.all(np.isfinite(W)):
         raise ValueError("the Hessian ∂²L/∂q̇² is not finite at this state")
     _, s, vt = np.linalg.svd(W)

@@ -32,6 +32,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from .._run_once import COMPILER_OPTIONS as RUN_ONCE_COMPILER_OPTIONS
 from .._xla import loop_kernels
 from ..inputs import AbstractInput
 from ..mechanics import as_float
@@ -71,11 +72,11 @@ against 1,650 and 1,989 with 4 lanes and 1,371 and 1,722 with 32; compile 19 s, 
 and 72 s)."""
 
 
-PREPARE_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+PREPARE_COMPILER_OPTIONS = RUN_ONCE_COMPILER_OPTIONS
 """XLA's options for the batch's initial states (`_prepare`), a program that runs once a
-call, for a few microseconds an element: without LLVM's optimisations the whole step took
-0.53–0.57 s instead of 0.61–0.89 s of the batch benchmark's first call (64 thesis
-conditions; its run 0.15–0.19 ms either way)."""
+call, for a few microseconds an element (`jaxsnake._run_once`): without LLVM's
+optimisations the whole step took 0.53–0.57 s instead of 0.61–0.89 s of the batch
+benchmark's first call (64 thesis conditions; its run 0.15–0.19 ms either way)."""
 
 
 CPU_STATE_MULTIPLE = 4
