@@ -12,6 +12,8 @@ of the generated code, which such a program never repays. `run_once_jit` compile
 Measured (2026-12-25, fresh processes without the compilation cache, three alternating
 pairs): `guler_system` of the thesis's `SnakeboardMu` and of `DiskMu` took 17.5–23.9 s
 together against 26.3–28.0 s, XLA's share of the process 11.7–16.7 s against 20.0–21.0 s.
+The batch's initial states (`simulate_batch`'s `_prepare`): 0.53–0.57 s against 0.61–0.89 s
+of the batch benchmark's first call (64 thesis conditions; its run 0.15–0.19 ms either way).
 The values are the optimised program's to round-off (LLVM may order a sum or contract a
 multiply-add differently): every array of both analyses equal or within 1.8e-15. A
 program that runs many times (a solve's loop, an optimiser's step) keeps XLA's default:

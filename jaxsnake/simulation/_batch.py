@@ -72,13 +72,6 @@ against 1,650 and 1,989 with 4 lanes and 1,371 and 1,722 with 32; compile 19 s, 
 and 72 s)."""
 
 
-PREPARE_COMPILER_OPTIONS = RUN_ONCE_COMPILER_OPTIONS
-"""XLA's options for the batch's initial states (`_prepare`), a program that runs once a
-call, for a few microseconds an element (`jaxsnake._run_once`): without LLVM's
-optimisations the whole step took 0.53–0.57 s instead of 0.61–0.89 s of the batch
-benchmark's first call (64 thesis conditions; its run 0.15–0.19 ms either way)."""
-
-
 CPU_STATE_MULTIPLE = 4
 """A CPU device's pool pads the state to a multiple of this many entries (float64 in
 one AVX2 vector; `integrate_pool`'s `multiple`)."""
@@ -178,9 +171,10 @@ def _prepare(args: dict, names: tuple[str, ...], options: SimulationOptions) -> 
     first = {n: (_element(args[n]) if n in names else args[n]) for n in BATCHABLE}
     check_arguments(first["system"], first["q0"], first["qdot0"], first["p0"], first["control"], options)
     axes = tuple(0 if n in names else None for n in ("system", "control", "q0", "qdot0", "p0"))
-    # one jit around the vmap: its axis moves are then in the one compiled program
+    # one jit around the vmap: its axis moves are then in the one compiled program, which
+    # runs once a call (`jaxsnake._run_once`)
     prepare = eqx.filter_jit(
-        eqx.filter_vmap(initial_state, in_axes=axes + (None,)), compiler_options=PREPARE_COMPILER_OPTIONS
+        eqx.filter_vmap(initial_state, in_axes=axes + (None,)), compiler_options=RUN_ONCE_COMPILER_OPTIONS
     )
     state = prepare(args["system"], args["control"], args["q0"], args["qdot0"], args["p0"], options)
     check_initial_state(state, options, batched=True)
